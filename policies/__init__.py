@@ -1,0 +1,1 @@
+"""PPO lift policies: training code, configs and the shipped trained policies."""

@@ -1,0 +1,1 @@
+"""Keypoint fitting of MANO grasps to the Shadow hand (see issue: Shadow hand + retargeter)."""

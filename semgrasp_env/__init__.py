@@ -1,0 +1,11 @@
+"""semgrasp-env: does a generated human grasp hold?
+
+Gymnasium lift environments on MuJoCo that put static MANO grasps (e.g. from SemGrasp)
+into physics with a MANO-like or Shadow hand, and score them by lift success.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+__all__ = ["__version__"]

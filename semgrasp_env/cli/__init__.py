@@ -1,0 +1,69 @@
+"""The ``semgrasp-env`` command line.
+
+Each subcommand lives in its own module of this package and exposes
+``register(subparsers)``, which adds its parser and sets ``run(args) -> int`` as the
+handler. Heavy imports (mujoco, torch) stay inside the handlers so ``--help`` is fast.
+
+Exit codes:
+    0: success.
+    1: the command ran but its check failed (e.g. a demo whose grasp did not hold).
+    2: bad usage or bad input (a message names what is wrong and the fix).
+    130: interrupted (Ctrl-C); work already written is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from semgrasp_env import __version__
+from semgrasp_env.errors import SemGraspError
+
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "main"]
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+# One module per subcommand; add new ones here.
+_SUBCOMMANDS: tuple = ()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the top-level parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(
+        prog="semgrasp-env",
+        description=(
+            "Does a generated human grasp hold? Put MANO grasps into MuJoCo physics "
+            "(a MANO-like or Shadow hand), lift the object 10 cm and score the result."
+        ),
+        epilog="Exit codes: 0 ok, 1 check failed, 2 bad usage or input, 130 interrupted.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module in _SUBCOMMANDS:
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI and return its exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return int(args.run(args))
+    except SemGraspError as exc:
+        print(f"semgrasp-env {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"semgrasp-env {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
