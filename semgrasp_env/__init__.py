@@ -8,4 +8,21 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+from semgrasp_env.grasp import ReferenceGrasp
+from semgrasp_env.grasp_io import (
+    GraspLoad,
+    RejectedEntry,
+    load_grasps,
+    load_grasps_partial,
+    save_grasps,
+)
+
+__all__ = [
+    "GraspLoad",
+    "ReferenceGrasp",
+    "RejectedEntry",
+    "__version__",
+    "load_grasps",
+    "load_grasps_partial",
+    "save_grasps",
+]

@@ -58,9 +58,9 @@ def _batch(global_orient: ArrayLike, transl: ArrayLike, hand_pose: ArrayLike):
     if hp.shape[-2:] != (15, 3):
         raise ValueError(f"hand_pose must have shape (..., 45) or (..., 15, 3), got {hp.shape}")
     batch = np.broadcast_shapes(go.shape[:-1], tr.shape[:-1], hp.shape[:-2])
-    go = np.broadcast_to(go, (*batch, 3)).reshape(-1, 3)
-    tr = np.broadcast_to(tr, (*batch, 3)).reshape(-1, 3)
-    hp = np.broadcast_to(hp, (*batch, 15, 3)).reshape(-1, 15, 3)
+    go = np.array(np.broadcast_to(go, (*batch, 3))).reshape(-1, 3)
+    tr = np.array(np.broadcast_to(tr, (*batch, 3))).reshape(-1, 3)
+    hp = np.array(np.broadcast_to(hp, (*batch, 15, 3))).reshape(-1, 15, 3)
     return batch, go, tr, hp
 
 
@@ -150,11 +150,11 @@ def rotvec_to_euler(rotvec: ArrayLike) -> NDArray[np.float64]:
     The Euler angles are what three hinges X, Y, Z in one MuJoCo body must take to
     reproduce Rodrigues(rotvec). Y lies in [-pi/2, pi/2].
     """
-    rv = np.asarray(rotvec, dtype=float)
+    rv = np.array(rotvec, dtype=float)
     return Rotation.from_rotvec(rv.reshape(-1, 3)).as_euler("XYZ").reshape(rv.shape)
 
 
 def euler_to_rotvec(euler: ArrayLike) -> NDArray[np.float64]:
     """Intrinsic XYZ Euler angles (..., 3) -> axis-angle (..., 3), radians."""
-    e = np.asarray(euler, dtype=float)
+    e = np.array(euler, dtype=float)
     return Rotation.from_euler("XYZ", e.reshape(-1, 3)).as_rotvec().reshape(e.shape)
