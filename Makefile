@@ -10,7 +10,7 @@ install: $(STAMP)
 
 # torch==2.13.0 first: it is a CPU wheel on this machine's disk; a plain `torch`
 # requirement would otherwise pull a multi-GB CUDA build.
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -c "import torch" 2>/dev/null || $(BIN)/python -m pip install -q torch==2.13.0
 	$(BIN)/python -m pip install -q -e ".[dev]"
