@@ -8,6 +8,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+from semgrasp_env import envs  # noqa: F401  (registers the Gymnasium ids)
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.grasp_io import (
     GraspLoad,

@@ -1,0 +1,129 @@
+"""The hands a lift environment can drive, behind one small contract.
+
+A :class:`LiftHand` knows its MjSpec, how to place itself at a reference grasp, its open
+finger pose, its keypoint sites and contact links, and how qpos targets become actuator
+controls. The hand's first six qpos are always its floating wrist: slides x, y, z along
+the world axes, then three hinges.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from semgrasp_env.envs.placement import transform_mano
+from semgrasp_env.grasp import ReferenceGrasp
+from semgrasp_env.mano.constants import JOINT_NAMES, KEYPOINT_SITES, NQ
+from semgrasp_env.mano.model import ManoHandConfig, hand_spec
+from semgrasp_env.mano.pose import qpos as mano_qpos
+
+__all__ = ["HandReference", "LiftHand", "ManoLiftHand"]
+
+
+class HandReference(NamedTuple):
+    """A hand placed at a reference grasp in the world.
+
+    Attributes:
+        qpos: Hand qpos at the reference (nq,), world frame.
+        keypoints_object: Goal keypoints in the object frame (K, 3), metres.
+        residual_m: Largest keypoint error of ``qpos`` against the grasp (joint limits,
+            retargeting), metres.
+    """
+
+    qpos: NDArray[np.float64]
+    keypoints_object: NDArray[np.float64]
+    residual_m: float
+
+
+class LiftHand(abc.ABC):
+    """Contract between a hand and :class:`~semgrasp_env.envs.lift_env.LiftEnv`.
+
+    Attributes:
+        name: Short name ("mano", "shadow").
+        prefix: Name prefix of the hand's elements once attached into a scene.
+        keypoint_sites: Site names (without prefix) whose positions are the keypoints.
+        link_bodies: Bodies (without prefix) reported in the per-link contact flags.
+        wrist_body: Body (without prefix) that carries the wrist frame.
+    """
+
+    name: str
+    prefix: str = "hand/"
+    keypoint_sites: tuple[str, ...]
+    link_bodies: tuple[str, ...]
+    wrist_body: str
+
+    @abc.abstractmethod
+    def spec(self) -> mujoco.MjSpec:
+        """Return a new MjSpec of the hand alone."""
+
+    @abc.abstractmethod
+    def reference(self, grasp: ReferenceGrasp, R: NDArray, t: NDArray) -> HandReference:
+        """Place the hand at ``grasp`` after the object frame moved by x -> R x + t."""
+
+    @abc.abstractmethod
+    def open_qpos(self, reference_qpos: NDArray) -> NDArray[np.float64]:
+        """Return the open-fingers qpos (nq,) with the wrist of ``reference_qpos``."""
+
+    @abc.abstractmethod
+    def action_scale(self) -> NDArray[np.float64]:
+        """Return the residual target of a unit action, per actuator (nu,)."""
+
+    @abc.abstractmethod
+    def ctrl(self, qpos_target: NDArray) -> NDArray[np.float64]:
+        """Map a hand qpos target (nq,) to the actuator controls (nu,)."""
+
+
+class ManoLiftHand(LiftHand):
+    """The MANO-like hand of :mod:`semgrasp_env.mano` (51 DoF, one actuator per DoF).
+
+    Args:
+        config: Physical parameters of the hand.
+        wrist_scale_m: Residual wrist translation of a unit action (m).
+        wrist_rot_scale: Residual wrist rotation of a unit action (rad).
+        finger_scale: Residual finger-hinge target of a unit action (rad).
+    """
+
+    name = "mano"
+    keypoint_sites = KEYPOINT_SITES
+    link_bodies = JOINT_NAMES
+    wrist_body = JOINT_NAMES[0]
+
+    def __init__(
+        self,
+        config: ManoHandConfig | None = None,
+        *,
+        wrist_scale_m: float = 0.02,
+        wrist_rot_scale: float = 0.1,
+        finger_scale: float = 0.25,
+    ) -> None:
+        self.config = config or ManoHandConfig()
+        self._scale = np.concatenate(
+            [np.full(3, wrist_scale_m), np.full(3, wrist_rot_scale), np.full(45, finger_scale)]
+        )
+
+    def spec(self) -> mujoco.MjSpec:
+        return hand_spec(self.config)
+
+    def reference(self, grasp: ReferenceGrasp, R: NDArray, t: NDArray) -> HandReference:
+        if grasp.form != "mano":
+            raise ValueError(
+                f"grasp {grasp.id!r} has only keypoints; the MANO hand needs MANO parameters"
+            )
+        go, transl = transform_mano(grasp.global_orient, grasp.transl, R, t)
+        fit = mano_qpos(go, transl, grasp.hand_pose, return_residual=True)
+        return HandReference(fit.qpos, grasp.keypoints(), float(fit.residual_m))
+
+    def open_qpos(self, reference_qpos: NDArray) -> NDArray[np.float64]:
+        q = np.zeros(NQ)
+        q[:6] = reference_qpos[:6]
+        return q
+
+    def action_scale(self) -> NDArray[np.float64]:
+        return self._scale.copy()
+
+    def ctrl(self, qpos_target: NDArray) -> NDArray[np.float64]:
+        return qpos_target

@@ -1,0 +1,501 @@
+"""The grasp-lift environment: take a reference grasp on an object and lift it.
+
+One episode (protocol "semgrasp", see :mod:`semgrasp_env.envs.protocol`): the grasp pair
+is turned palm-down onto a table; the hand starts backed off with open fingers, reaches
+the reference and closes while the object is held in place; the object is released and the
+wrist rises 10 cm; it holds. The verdict (:func:`~semgrasp_env.envs.success.judge_lift`):
+success unless the object slid more than ``slide_threshold`` relative to the wrist.
+
+Action: normalised residuals in [-1, 1] added to the scripted PD targets (the protocol's
+nominal wrist trajectory and finger closing), one per actuator, scaled by the hand's
+``action_scale()``. Observation: :mod:`semgrasp_env.envs.observation`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium.utils import EzPickle
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from semgrasp_env import objects
+from semgrasp_env.envs.hands import HandReference, LiftHand
+from semgrasp_env.envs.mujoco_warnings import install_warning_handler
+from semgrasp_env.envs.observation import observation_layout
+from semgrasp_env.envs.physics import PhysicsConfig
+from semgrasp_env.envs.placement import lowest_geom_z, palm_down_rotation
+from semgrasp_env.envs.protocol import Protocol, Schedule
+from semgrasp_env.envs.scene import LiftScene, build_scene
+from semgrasp_env.envs.success import LiftVerdict, judge_lift
+from semgrasp_env.errors import SemGraspError
+from semgrasp_env.grasp import ReferenceGrasp
+from semgrasp_env.grasp_io import load_grasps
+from semgrasp_env.mano.kinematics import palm_normal
+from semgrasp_env.paths import asset_path
+
+__all__ = ["CLEARANCE_M", "CONTACT_DISTANCE_M", "LiftEnv"]
+
+#: Gap between the table top and the lowest point of object and hand-at-reference (m).
+CLEARANCE_M = 0.001
+#: A hand link within this distance of the object at the reference is a reference contact.
+CONTACT_DISTANCE_M = 0.003
+
+
+def _resolve_grasps(grasps) -> list[ReferenceGrasp]:
+    if grasps is None:
+        grasps = asset_path("grasps", "default.npz")
+    if isinstance(grasps, (str, os.PathLike)):
+        grasps = load_grasps(Path(grasps))
+    grasps = list(grasps)
+    if not grasps:
+        raise SemGraspError("the environment needs at least one reference grasp")
+    for g in grasps:
+        if not isinstance(g, ReferenceGrasp):
+            raise SemGraspError(
+                f"grasps must be ReferenceGrasp objects (or a grasp file path), got {type(g)}"
+            )
+    return grasps
+
+
+class LiftEnv(gym.Env, EzPickle):
+    """Base of the lift environments; subclasses choose the hand (:meth:`_make_hand`).
+
+    Args:
+        grasps: A grasp file path, a list of :class:`~semgrasp_env.ReferenceGrasp`, or None
+            for the bundled default set.
+        protocol: "semgrasp" (lift 10 cm) or "dgrasp" (the table drops away).
+        object_mass: Object mass (kg); None keeps each object's own (0.3 kg default).
+        friction: Sliding friction of the object; None keeps each object's own.
+        lift_height: Wrist rise of the lift (m).
+        slide_threshold: Largest allowed object slide relative to the wrist (m).
+        render_mode: None, "rgb_array" or "human".
+        width: Width of rendered frames (px).
+        height: Height of rendered frames (px).
+        physics: MuJoCo settings; None for the measured defaults.
+        keypoint_weight: Weight of :meth:`reward_keypoints`.
+        pose_weight: Weight of :meth:`reward_pose`.
+        contact_weight: Weight of :meth:`reward_contact`.
+        object_velocity_weight: Weight of :meth:`reward_object_velocity`.
+        lift_weight: Weight of :meth:`reward_lift`.
+        slide_weight: Weight of :meth:`reward_slide`.
+        success_weight: Weight of :meth:`reward_success`.
+    """
+
+    metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        grasps: str | os.PathLike | Sequence[ReferenceGrasp] | None = None,
+        *,
+        protocol: str = "semgrasp",
+        object_mass: float | None = None,
+        friction: float | None = None,
+        lift_height: float = 0.10,
+        slide_threshold: float = 0.04,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 360,
+        physics: PhysicsConfig | None = None,
+        keypoint_weight: float = 1.0,
+        pose_weight: float = 0.5,
+        contact_weight: float = 0.5,
+        object_velocity_weight: float = 0.5,
+        lift_weight: float = 2.0,
+        slide_weight: float = 2.0,
+        success_weight: float = 10.0,
+    ) -> None:
+        EzPickle.__init__(
+            self, grasps, protocol=protocol, object_mass=object_mass, friction=friction,
+            lift_height=lift_height, slide_threshold=slide_threshold, render_mode=render_mode,
+            width=width, height=height, physics=physics, keypoint_weight=keypoint_weight,
+            pose_weight=pose_weight, contact_weight=contact_weight,
+            object_velocity_weight=object_velocity_weight, lift_weight=lift_weight,
+            slide_weight=slide_weight, success_weight=success_weight,
+        )  # fmt: skip
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise SemGraspError(
+                f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}"
+            )
+        if not 0 < slide_threshold < 1:
+            raise SemGraspError(f"slide_threshold must be in (0, 1) m, got {slide_threshold!r}")
+        self.grasps = _resolve_grasps(grasps)
+        self.protocol = Protocol(name=protocol, lift_height=lift_height)
+        self.physics = physics or PhysicsConfig()
+        self.object_mass = object_mass
+        self.friction = friction
+        self.slide_threshold = slide_threshold
+        self.render_mode = render_mode
+        self.width, self.height = width, height
+        self._weights = {
+            "keypoints": keypoint_weight, "pose": pose_weight, "contact": contact_weight,
+            "object_velocity": object_velocity_weight, "lift": lift_weight,
+            "slide": slide_weight, "success": success_weight,
+        }  # fmt: skip
+        install_warning_handler()
+        self.hand = self._make_hand()
+        self.frame_skip = self.physics.frame_skip
+        self.dt = self.physics.control_dt
+        self.max_steps = self.protocol.n_steps(self.dt)
+
+        self._scenes: dict[str, LiftScene] = {}
+        self._assets: dict[str, objects.ObjectAsset] = {}
+        self._references: dict[int, tuple] = {}
+        self._renderer: mujoco.Renderer | None = None
+        self._viewer = None
+        self._scene = self._scene_for(self.grasps[0].object)
+        nu = self._scene.model.nu
+        self._scale = self.hand.action_scale()
+        self.n_finger = len(self._scene.hand_qpos) - 6
+        self.layout = observation_layout(
+            self.n_finger, len(self.hand.keypoint_sites), len(self.hand.link_bodies)
+        )
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(
+            -np.inf, np.inf, shape=(self.layout.size,), dtype=np.float64
+        )
+        self._grasp_index = 0
+
+    # ------------------------------------------------------------------ construction
+    def _make_hand(self) -> LiftHand:
+        raise NotImplementedError
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The compiled model of the current object's scene."""
+        return self._scene.model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The simulation state of the current scene."""
+        return self._scene.data
+
+    def _asset(self, name: str) -> objects.ObjectAsset:
+        if name not in self._assets:
+            self._assets[name] = objects.load_object(name, mass=self.object_mass)
+        return self._assets[name]
+
+    def _scene_for(self, object_name: str) -> LiftScene:
+        if object_name not in self._scenes:
+            self._scenes[object_name] = build_scene(
+                self.hand, self._asset(object_name), self.physics, friction=self.friction
+            )
+        return self._scenes[object_name]
+
+    # ------------------------------------------------------------------ placement
+    def _place(self, index: int) -> tuple:
+        """Placement of grasp ``index``: object pose, hand reference, contact links."""
+        if index in self._references:
+            return self._references[index]
+        grasp = self.grasps[index]
+        scene = self._scene_for(grasp.object)
+        m, d = scene.model, scene.data
+        R = palm_down_rotation(palm_normal(grasp.keypoints()))
+        ref = self.hand.reference(grasp, R, np.zeros(3))
+        mujoco.mj_resetData(m, d)
+        d.qpos[scene.hand_qpos] = ref.qpos
+        d.qpos[scene.object_qpos + 3 : scene.object_qpos + 7] = _quat(R)
+        mujoco.mj_kinematics(m, d)
+        verts = np.asarray(self._asset(grasp.object).mesh.vertices)
+        lowest = min(float((verts @ R[2]).min()), lowest_geom_z(m, d, scene.hand_geoms))
+        t = np.array([0.0, 0.0, CLEARANCE_M - lowest])
+        qpos = ref.qpos.copy()
+        qpos[:3] += t
+        ref = HandReference(qpos, ref.keypoints_object, ref.residual_m)
+        # Reference contacts: hand links within CONTACT_DISTANCE_M of the object.
+        d.qpos[scene.hand_qpos] = qpos
+        d.qpos[scene.object_qpos : scene.object_qpos + 3] = t
+        mujoco.mj_kinematics(m, d)
+        near = np.zeros(len(self.hand.link_bodies))
+        fromto = np.zeros(6)
+        for g in np.flatnonzero(scene.link_of_geom >= 0):
+            for o in scene.object_geoms:
+                dist = mujoco.mj_geomDistance(m, d, int(g), int(o), CONTACT_DISTANCE_M, fromto)
+                if dist < CONTACT_DISTANCE_M:
+                    near[scene.link_of_geom[g]] = 1.0
+                    break
+        placed = (R, t, ref, near)
+        self._references[index] = placed
+        return placed
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "grasp_index" in options:
+            index = int(options["grasp_index"])
+            if not 0 <= index < len(self.grasps):
+                raise SemGraspError(
+                    f"grasp_index {index} out of range: the env has {len(self.grasps)} grasps"
+                )
+        else:
+            index = int(self.np_random.integers(len(self.grasps)))
+        self._grasp_index = index
+        grasp = self.grasps[index]
+        previous = self._scene
+        self._scene = self._scene_for(grasp.object)
+        if self._scene is not previous:
+            self._close_renderer()
+        R, t, ref, near = self._place(index)
+        scene, m, d = self._scene, self._scene.model, self._scene.data
+        self._R_obj0, self._t_obj0 = R, t
+        self._ref = ref
+        self._ref_contacts = near
+        self._open = self.hand.open_qpos(ref.qpos)
+        self._up = np.array([0.0, 0.0, 1.0])
+
+        mujoco.mj_resetData(m, d)
+        quat = _quat(R)
+        d.qpos[scene.object_qpos : scene.object_qpos + 3] = t
+        d.qpos[scene.object_qpos + 3 : scene.object_qpos + 7] = quat
+        d.mocap_pos[scene.holder_mocap] = t
+        d.mocap_quat[scene.holder_mocap] = quat
+        d.mocap_pos[scene.table_mocap] = 0.0
+        d.eq_active[scene.weld] = 1
+        self._step_count = 0
+        target = self._nominal(self.protocol.schedule(0.0))
+        d.qpos[scene.hand_qpos] = target
+        d.ctrl[:] = self.hand.ctrl(target)
+        mujoco.mj_forward(m, d)
+        self._warnings0 = scene.warning_count()
+        self._released = False
+        self._rel_traj: list[NDArray] = []
+        self._z_traj: list[float] = []
+        self._max_slide = 0.0
+        self._lift = 0.0
+        self._touched_table = False
+        self._verdict: LiftVerdict | None = None
+        obs = self._observation(self.protocol.schedule(0.0))
+        info = {
+            "grasp_index": index,
+            "grasp_id": grasp.id,
+            "object": grasp.object,
+            "reference_residual_m": ref.residual_m,
+        }
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def _nominal(self, s: Schedule) -> NDArray[np.float64]:
+        """Scripted hand qpos target at schedule ``s``."""
+        q = self._open + s.close * (self._ref.qpos - self._open)
+        q[:6] = self._ref.qpos[:6]
+        q[:3] += self.protocol.backoff_m * s.approach * self._up
+        if self.protocol.name == "semgrasp":
+            q[:3] += self.protocol.lift_height * s.lift * self._up
+        return q
+
+    def step(self, action):
+        scene, m, d = self._scene, self._scene.model, self._scene.data
+        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        self._step_count += 1
+        s = self.protocol.schedule(self._step_count * self.dt)
+        if s.released and not self._released:
+            d.eq_active[scene.weld] = 0
+            self._released = True
+        if self.protocol.name == "dgrasp":
+            d.mocap_pos[scene.table_mocap, 2] = -self.protocol.table_drop_m * s.lift
+        ctrl = self.hand.ctrl(self._nominal(s)) + a * self._scale
+        lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+        limited = m.actuator_ctrllimited.astype(bool)
+        d.ctrl[:] = np.where(limited, np.clip(ctrl, lo, hi), ctrl)
+        mujoco.mj_step(m, d, nstep=self.frame_skip)
+        unstable = scene.warning_count() > self._warnings0 or not np.all(np.isfinite(d.qpos))
+
+        obs = self._observation(s) if not unstable else np.zeros(self.layout.size)
+        rel, z = self._object_in_wrist(), float(d.xpos[scene.object_body, 2])
+        if self._released and not unstable:
+            self._rel_traj.append(rel)
+            self._z_traj.append(z)
+            self._max_slide = max(self._max_slide, float(np.linalg.norm(rel - self._rel_traj[0])))
+            self._lift = z - self._z_traj[0]
+            if self.protocol.name == "dgrasp" and s.lift > 0.05:
+                self._touched_table |= self._object_touches_table()
+        terminated = unstable or s.done or self._max_slide > self.slide_threshold
+        if self.protocol.name == "dgrasp":
+            terminated |= self._touched_table
+        if terminated:
+            if self._rel_traj:
+                self._verdict = judge_lift(
+                    self._rel_traj, self._z_traj, slide_threshold=self.slide_threshold,
+                    min_lift=0.5 * self.protocol.lift_height if self.protocol.name == "semgrasp"
+                    else -np.inf,
+                    unstable=unstable, touched_table=self._touched_table,
+                )  # fmt: skip
+            else:
+                failure = "unstable" if unstable else "not lifted"
+                self._verdict = LiftVerdict(False, float(self._max_slide), 0.0, failure)
+
+        terms = self._reward_terms(obs, terminated)
+        reward = float(sum(terms.values()))
+        success = bool(terminated and self._verdict is not None and self._verdict.success)
+        info = {f"reward_{k}": v for k, v in terms.items()}
+        info.update(
+            is_success=success,
+            max_slide_m=float(self._max_slide),
+            lift_m=float(self._lift),
+            phase=self.protocol.phases[s.phase],
+            grasp_id=self.grasps[self._grasp_index].id,
+        )
+        if terminated:
+            info["failure"] = self._verdict.failure
+            info["verdict"] = self._verdict
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, bool(terminated), False, info
+
+    # ------------------------------------------------------------------ sensing
+    def _wrist(self) -> tuple[NDArray, NDArray]:
+        d, b = self._scene.data, self._scene.wrist_body
+        return d.xpos[b], d.xmat[b].reshape(3, 3)
+
+    def _object_in_wrist(self) -> NDArray[np.float64]:
+        p, R = self._wrist()
+        return R.T @ (self._scene.data.xpos[self._scene.object_body] - p)
+
+    def _object_touches_table(self) -> bool:
+        d, scene = self._scene.data, self._scene
+        n = d.ncon
+        if not n:
+            return False
+        g = d.contact.geom[:n]
+        obj = scene.is_object_geom
+        return bool(np.any((obj[g[:, 0]] & (g[:, 1] == scene.table_geom))
+                           | (obj[g[:, 1]] & (g[:, 0] == scene.table_geom))))  # fmt: skip
+
+    def _contacts(self) -> NDArray[np.float64]:
+        d, scene = self._scene.data, self._scene
+        flags = np.zeros(len(self.hand.link_bodies))
+        n = d.ncon
+        if n:
+            g = d.contact.geom[:n]
+            l0, l1 = scene.link_of_geom[g[:, 0]], scene.link_of_geom[g[:, 1]]
+            o0, o1 = scene.is_object_geom[g[:, 0]], scene.is_object_geom[g[:, 1]]
+            flags[l0[o1 & (l0 >= 0)]] = 1.0
+            flags[l1[o0 & (l1 >= 0)]] = 1.0
+        return flags
+
+    def _observation(self, s: Schedule) -> NDArray[np.float64]:
+        scene, d = self._scene, self._scene.data
+        q = d.qpos[scene.hand_qpos]
+        qd = d.qvel[scene.hand_qvel]
+        p_w, R_w = self._wrist()
+        body = scene.object_body
+        p_o, R_o = d.xpos[body], d.xmat[body].reshape(3, 3)
+        goal = self._ref.keypoints_object @ R_o.T + p_o
+        kp = d.site_xpos[scene.keypoint_sites]
+        target = self._nominal(s)
+        R_ref = Rotation.from_euler("XYZ", self._ref.qpos[3:6]).as_matrix()
+        rot_err = Rotation.from_matrix(R_w.T @ R_ref).as_rotvec()
+        v_o = d.qvel[scene.object_qvel : scene.object_qvel + 3] - qd[:3]
+        w_o = R_o @ d.qvel[scene.object_qvel + 3 : scene.object_qvel + 6]
+        phase = np.zeros(4)
+        phase[s.phase] = 1.0
+        self._kp_error = (goal - kp) @ R_w
+        parts = [
+            q[6:],
+            0.1 * qd[6:],
+            self._ref.qpos[6:] - q[6:],
+            R_w.T @ (target[:3] - q[:3]),
+            rot_err,
+            self._kp_error.ravel(),
+            R_w.T @ (p_o - p_w),
+            (R_w.T @ R_o)[:, :2].T.ravel(),
+            R_w.T @ v_o,
+            R_w.T @ w_o,
+            self._contacts(),
+            phase,
+            [s.progress, min(self._step_count * self.dt / self.protocol.duration, 1.0)],
+        ]
+        return np.concatenate(parts)
+
+    # ------------------------------------------------------------------ reward
+    def _reward_terms(self, obs: NDArray, terminated: bool) -> dict[str, float]:
+        L = self.layout
+        released = self._released
+        return {
+            "keypoints": self.reward_keypoints(obs[L["keypoint_error"]]),
+            "pose": self.reward_pose(obs[L["finger_error"]]),
+            "contact": self.reward_contact(obs[L["contacts"]]),
+            "object_velocity": self.reward_object_velocity(obs[L["object_linvel"]], released),
+            "lift": self.reward_lift(released),
+            "slide": self.reward_slide(released),
+            "success": self.reward_success(terminated),
+        }
+
+    def reward_keypoints(self, keypoint_error: NDArray) -> float:
+        """exp(-mean keypoint distance / 2 cm): tracking of the reference keypoints."""
+        dist = np.linalg.norm(keypoint_error.reshape(-1, 3), axis=1).mean()
+        return self._weights["keypoints"] * float(np.exp(-dist / 0.02))
+
+    def reward_pose(self, finger_error: NDArray) -> float:
+        """exp(-mean |finger angle error| / 0.2 rad): tracking of the reference pose."""
+        return self._weights["pose"] * float(np.exp(-np.abs(finger_error).mean() / 0.2))
+
+    def reward_contact(self, contacts: NDArray) -> float:
+        """Share of the reference's contact links that touch the object."""
+        wanted = self._ref_contacts
+        if wanted.sum() == 0:
+            return 0.0
+        return self._weights["contact"] * float((contacts * wanted).sum() / wanted.sum())
+
+    def reward_object_velocity(self, object_linvel: NDArray, released: bool) -> float:
+        """-|object velocity relative to the wrist| (m/s), once released."""
+        if not released:
+            return 0.0
+        return -self._weights["object_velocity"] * float(np.linalg.norm(object_linvel))
+
+    def reward_lift(self, released: bool) -> float:
+        """Lift progress: object rise / lift height, clipped to [0, 1], once released."""
+        if not released or self.protocol.name != "semgrasp":
+            return 0.0
+        return self._weights["lift"] * float(np.clip(self._lift / self.protocol.lift_height, 0, 1))
+
+    def reward_slide(self, released: bool) -> float:
+        """-(largest slide so far / slide threshold), once released."""
+        if not released:
+            return 0.0
+        return -self._weights["slide"] * float(self._max_slide / self.slide_threshold)
+
+    def reward_success(self, terminated: bool) -> float:
+        """Bonus on the last step of a successful lift."""
+        if not terminated or self._verdict is None or not self._verdict.success:
+            return 0.0
+        return self._weights["success"]
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        if self.render_mode == "rgb_array":
+            if self._renderer is None:
+                self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+            self._renderer.update_scene(self.data, camera="grasp")
+            return self._renderer.render()
+        if self.render_mode == "human":
+            if self._viewer is None:
+                from mujoco import viewer
+
+                self._viewer = viewer.launch_passive(self.model, self.data)
+            self._viewer.sync()
+        return None
+
+    def _close_renderer(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    def close(self) -> None:
+        self._close_renderer()
+
+
+def _quat(R: NDArray) -> NDArray[np.float64]:
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    return np.array([w, x, y, z])

@@ -1,0 +1,64 @@
+"""The observation vector of the lift environments: named slices of one flat Box.
+
+Everything is expressed in the wrist frame (the hand's wrist body) unless said otherwise:
+
+===================  =======  =========================================================
+name                 size     content
+===================  =======  =========================================================
+finger_qpos          F        finger joint angles (rad)
+finger_qvel          F        finger joint velocities x 0.1 (rad/s / 10)
+finger_error         F        reference minus current finger angles (rad)
+wrist_error          6        nominal wrist target minus wrist position (3, m), rotation
+                              from the current to the reference wrist orientation (3,
+                              axis-angle, rad)
+keypoint_error       3K       goal keypoints (the reference, attached to the object)
+                              minus current keypoints (m)
+object_pos           3        object origin (m)
+object_rot           6        first two columns of the object's rotation matrix
+object_linvel        3        object velocity minus the wrist slides' velocity (m/s)
+object_angvel        3        object angular velocity (rad/s)
+contacts             L        1 where a hand link touches the object, else 0
+phase                4        one-hot phase (approach, close, lift/drop, hold)
+phase_progress       1        progress through the phase, [0, 1]
+time                 1        episode time / protocol duration, [0, 1]
+===================  =======  =========================================================
+
+F: finger DoF (MANO 45), K: keypoints (MANO 21), L: contact links (MANO 16).
+"""
+
+from __future__ import annotations
+
+__all__ = ["ObservationLayout", "observation_layout"]
+
+
+class ObservationLayout(dict):
+    """Mapping of observation field name -> slice, in order; ``size`` is the total length."""
+
+    @property
+    def size(self) -> int:
+        return max(s.stop for s in self.values())
+
+
+def observation_layout(n_finger: int, n_keypoints: int, n_links: int) -> ObservationLayout:
+    """Return the :class:`ObservationLayout` for a hand of the given sizes."""
+    sizes = [
+        ("finger_qpos", n_finger),
+        ("finger_qvel", n_finger),
+        ("finger_error", n_finger),
+        ("wrist_error", 6),
+        ("keypoint_error", 3 * n_keypoints),
+        ("object_pos", 3),
+        ("object_rot", 6),
+        ("object_linvel", 3),
+        ("object_angvel", 3),
+        ("contacts", n_links),
+        ("phase", 4),
+        ("phase_progress", 1),
+        ("time", 1),
+    ]
+    layout = ObservationLayout()
+    start = 0
+    for name, size in sizes:
+        layout[name] = slice(start, start + size)
+        start += size
+    return layout

@@ -1,0 +1,154 @@
+"""The lift scene: a table, one object held by a weld until release, and one hand.
+
+Bodies: ``table`` (mocap; its top at z = 0, it drops away in the D-Grasp protocol),
+``object_holder`` (mocap) welded to the free body ``object`` until the release, and the
+hand attached under the prefix of its :class:`~semgrasp_env.envs.hands.LiftHand`. A camera
+``grasp`` tracks the object. Collision convention: table and object hulls contype=1,
+conaffinity=1; hand geoms contype=1, conaffinity=0 (they touch those, never each other).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from semgrasp_env import objects
+from semgrasp_env.envs.hands import LiftHand
+from semgrasp_env.envs.physics import PhysicsConfig
+
+__all__ = ["TABLE_HALF_SIZE", "LiftScene", "build_scene"]
+
+#: Half extents of the table box (m); its top is at z = 0.
+TABLE_HALF_SIZE = (0.35, 0.35, 0.02)
+
+
+@dataclass
+class LiftScene:
+    """A compiled lift scene and the indices the environment reads every step."""
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    hand_qpos: np.ndarray  # qpos addresses of the hand's joints, in the hand's order
+    hand_qvel: np.ndarray  # dof addresses of the hand's joints
+    object_body: int
+    object_qpos: int  # address of the object's free joint (7 qpos)
+    object_qvel: int  # its 6 dofs
+    object_geoms: np.ndarray  # collision geoms of the object
+    hand_geoms: np.ndarray
+    table_geom: int
+    weld: int
+    holder_mocap: int
+    table_mocap: int
+    wrist_body: int
+    keypoint_sites: np.ndarray
+    link_of_geom: np.ndarray  # (ngeom,) index into the hand's link_bodies, or -1
+    is_object_geom: np.ndarray  # (ngeom,) bool
+    unstable_warnings: tuple[int, ...] = (
+        int(mujoco.mjtWarning.mjWARN_BADQACC),
+        int(mujoco.mjtWarning.mjWARN_BADQVEL),
+        int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    )
+
+    def warning_count(self) -> int:
+        """Number of instability warnings MuJoCo raised on this data so far."""
+        return sum(int(self.data.warning[w].number) for w in self.unstable_warnings)
+
+
+def build_scene(
+    hand: LiftHand,
+    asset: objects.ObjectAsset,
+    physics: PhysicsConfig,
+    *,
+    friction: float | None = None,
+) -> LiftScene:
+    """Build and compile the lift scene for one object and one hand.
+
+    Args:
+        hand: The hand to attach.
+        asset: The object (its hulls collide, its mesh is visual only).
+        physics: MuJoCo options.
+        friction: Sliding friction of the object's hulls; None keeps the object's own.
+    """
+    spec = mujoco.MjSpec()
+    spec.modelname = f"lift_{hand.name}_{asset.name}"
+    spec.compiler.degree = False
+    physics.apply(spec)
+    world = spec.worldbody
+    world.add_light(
+        name="top",
+        pos=[0.0, 0.0, 1.5],
+        dir=[0.0, 0.0, -1.0],
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+    )
+
+    table = world.add_body(name="table", mocap=True)
+    table.add_geom(
+        name="table",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=list(TABLE_HALF_SIZE),
+        pos=[0.0, 0.0, -TABLE_HALF_SIZE[2]],
+        contype=1,
+        conaffinity=1,
+        friction=[physics.table_friction, 0.005, 0.0001],
+        rgba=[0.55, 0.45, 0.35, 1.0],
+    )
+    world.add_body(name="object_holder", mocap=True)
+    objects.add_to_spec(spec, asset, name="object")
+    weld = spec.add_equality(
+        name="object_hold",
+        type=mujoco.mjtEq.mjEQ_WELD,
+        objtype=mujoco.mjtObj.mjOBJ_BODY,
+        name1="object",
+        name2="object_holder",
+    )
+    # anchor (3), relative pose (pos 3, quat 4), torque scale, unused: object frame = holder.
+    weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
+    weld.solref = list(physics.weld_solref)
+    spec.attach(hand.spec(), prefix=hand.prefix, frame=world.add_frame())
+    world.add_camera(
+        name="grasp",
+        pos=[0.45, -0.45, 0.35],
+        mode=mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODY,
+        targetbody="object",
+    )
+    model = spec.compile()
+    data = mujoco.MjData(model)
+
+    pre = hand.prefix
+    hand_joints = [j for j in range(model.njnt) if model.joint(j).name.startswith(pre)]
+    obj_body = model.body("object").id
+    obj_joint = model.body_jntadr[obj_body]
+    geom_body = model.geom_bodyid
+    collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    object_geoms = np.flatnonzero((geom_body == obj_body) & collides)
+    link_ids = [model.body(pre + b).id for b in hand.link_bodies]
+    link_of_geom = np.full(model.ngeom, -1, dtype=int)
+    for i, b in enumerate(link_ids):
+        link_of_geom[(geom_body == b) & collides] = i
+    hand_bodies = [b for b in range(model.nbody) if model.body(b).name.startswith(pre)]
+    hand_geoms = np.flatnonzero(np.isin(geom_body, hand_bodies) & collides)
+    is_object_geom = np.zeros(model.ngeom, dtype=bool)
+    is_object_geom[object_geoms] = True
+    if friction is not None:
+        model.geom_friction[object_geoms, 0] = friction
+    return LiftScene(
+        model=model,
+        data=data,
+        hand_qpos=np.array([model.jnt_qposadr[j] for j in hand_joints]),
+        hand_qvel=np.array([model.jnt_dofadr[j] for j in hand_joints]),
+        object_body=obj_body,
+        object_qpos=int(model.jnt_qposadr[obj_joint]),
+        object_qvel=int(model.jnt_dofadr[obj_joint]),
+        object_geoms=object_geoms,
+        hand_geoms=hand_geoms,
+        table_geom=model.geom("table").id,
+        weld=model.equality("object_hold").id,
+        holder_mocap=int(model.body_mocapid[model.body("object_holder").id]),
+        table_mocap=int(model.body_mocapid[model.body("table").id]),
+        wrist_body=model.body(pre + hand.wrist_body).id,
+        keypoint_sites=np.array([model.site(pre + s).id for s in hand.keypoint_sites]),
+        link_of_geom=link_of_geom,
+        is_object_geom=is_object_geom,
+    )
