@@ -31,8 +31,13 @@ def make_grasps(n=4, seed=0):
 
 
 def good_entry(**overrides):
-    entry = {"id": "a", "object": "mug", "global_orient": [0.1, 0.2, 0.3],
-             "transl": [0.01, -0.02, 0.03], "hand_pose": [0.05] * 45}  # fmt: skip
+    entry = {
+        "id": "a",
+        "object": "mug",
+        "global_orient": [0.1, 0.2, 0.3],
+        "transl": [0.01, -0.02, 0.03],
+        "hand_pose": [0.05] * 45,
+    }
     entry.update(overrides)
     return {k: v for k, v in entry.items() if v is not None}
 
@@ -59,8 +64,10 @@ def test_round_trip_mano_grasps(tmp_path, suffix, form):
 
 @pytest.mark.parametrize("suffix", [".npz", ".json", ".jsonl"])
 def test_round_trip_keypoint_grasps(tmp_path, suffix):
-    grasps = [ReferenceGrasp(id=g.id, object=g.object, joints=g.keypoints(), text=g.text)
-              for g in make_grasps()]  # fmt: skip
+    grasps = [
+        ReferenceGrasp(id=g.id, object=g.object, joints=g.keypoints(), text=g.text)
+        for g in make_grasps()
+    ]
     back = load_grasps(save_grasps(tmp_path / f"kp{suffix}", grasps), objects=OBJECTS)
     assert back == grasps
     assert all(g.form == "joints" for g in back)
@@ -74,8 +81,11 @@ def test_T_theta_conversion_is_exact_both_ways():
         go2, transl2, hand_pose2 = T_theta_to_mano(T, theta)
         T2, theta2 = mano_to_T_theta(go2, transl2, hand_pose2)
         np.testing.assert_allclose(T2, T, atol=1e-14)
-        np.testing.assert_allclose(mano.keypoints(go2, transl2, hand_pose2),
-                                   mano.keypoints(go, transl, hand_pose), atol=1e-14)  # fmt: skip
+        np.testing.assert_allclose(
+            mano.keypoints(go2, transl2, hand_pose2),
+            mano.keypoints(go, transl, hand_pose),
+            atol=1e-14,
+        )
         np.testing.assert_array_equal(theta2, theta)
         # T's translation is the wrist joint in the object frame.
         np.testing.assert_allclose(T[:3, 3], mano.keypoints(go, transl, hand_pose)[0])
@@ -121,11 +131,17 @@ def test_bad_wrong_shape(tmp_path):
 
 
 def test_bad_nan_and_inf(tmp_path):
-    expect_invalid(tmp_path, good_entry(hand_pose=[float("nan")] + [0.0] * 44), "hand_pose",
-                   "NaN or inf")  # fmt: skip
+    expect_invalid(
+        tmp_path, good_entry(hand_pose=[float("nan")] + [0.0] * 44), "hand_pose", "NaN or inf"
+    )
     path = tmp_path / "inf.npz"
-    np.savez(path, object=np.array(["mug"]), global_orient=np.full((1, 3), np.inf),
-             transl=np.zeros((1, 3)), hand_pose=np.zeros((1, 45)))  # fmt: skip
+    np.savez(
+        path,
+        object=np.array(["mug"]),
+        global_orient=np.full((1, 3), np.inf),
+        transl=np.zeros((1, 3)),
+        hand_pose=np.zeros((1, 45)),
+    )
     with pytest.raises(GraspValidationError, match=r"global_orient.*NaN or inf"):
         load_grasps(path, objects=OBJECTS)
 
@@ -139,8 +155,9 @@ def test_bad_rotation_vector_longer_than_2pi(tmp_path):
 
 
 def test_bad_millimetres(tmp_path):
-    expect_invalid(tmp_path, good_entry(transl=[12.0, -80.0, 30.0]), "transl",
-                   "millimetres", "divide by 1000")  # fmt: skip
+    expect_invalid(
+        tmp_path, good_entry(transl=[12.0, -80.0, 30.0]), "transl", "millimetres", "divide by 1000"
+    )
     joints = (mano.keypoints(np.zeros(3), np.zeros(3), np.zeros(45)) * 1000).tolist()
     expect_invalid(tmp_path, {"object": "mug", "joints": joints}, "joints", "millimetres")
 
@@ -161,8 +178,14 @@ def test_bad_two_forms_at_once(tmp_path):
 
 
 def test_bad_unknown_object(tmp_path):
-    expect_invalid(tmp_path, good_entry(object="mugg"), "object", "unknown object 'mugg'",
-                   "did you mean 'mug'", "objects add")  # fmt: skip
+    expect_invalid(
+        tmp_path,
+        good_entry(object="mugg"),
+        "object",
+        "unknown object 'mugg'",
+        "did you mean 'mug'",
+        "objects add",
+    )
     expect_invalid(tmp_path, good_entry(object="gone/none.obj"), "object", "not found")
 
 
@@ -190,8 +213,13 @@ def test_non_zero_betas_warns_and_keeps(tmp_path):
 def test_partial_load_keeps_good_and_names_bad(tmp_path):
     path = tmp_path / "mixed.jsonl"
     bad = good_entry(id="bad", transl=[1e3, 0, 0])
-    lines = [json.dumps(good_entry(id="ok1")), "{not json", json.dumps(bad), "",
-             json.dumps(good_entry(id="ok2"))]  # fmt: skip
+    lines = [
+        json.dumps(good_entry(id="ok1")),
+        "{not json",
+        json.dumps(bad),
+        "",
+        json.dumps(good_entry(id="ok2")),
+    ]
     path.write_text("\n".join(lines) + "\n")
     loaded = load_grasps_partial(path, objects=OBJECTS)
     assert [g.id for g in loaded.grasps] == ["ok1", "ok2"]

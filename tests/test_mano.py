@@ -23,8 +23,13 @@ from semgrasp_env.mano.pose import from_qpos, qpos
 PARENTS = [-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14]
 # Keypoint order as written in DESIGN.md: wrist, thumb, index, middle, ring, pinky.
 ORDER = [0, 13, 14, 15, "T", 1, 2, 3, "I", 4, 5, 6, "M", 10, 11, 12, "R", 7, 8, 9, "P"]
-TIP_OF = {"T": (15, 14, "thumb"), "I": (3, 2, "index"), "M": (6, 5, "middle"),
-          "R": (12, 11, "ring"), "P": (9, 8, "pinky")}  # fmt: skip
+TIP_OF = {
+    "T": (15, 14, "thumb"),
+    "I": (3, 2, "index"),
+    "M": (6, 5, "middle"),
+    "R": (12, 11, "ring"),
+    "P": (9, 8, "pinky"),
+}
 
 
 def rodrigues(v):
@@ -72,8 +77,9 @@ def test_keypoints_match_independent_rodrigues_chain():
     got = mano.keypoints(go, transl, hand_pose)
     assert got.shape == (50, 21, 3)
     for i in range(50):
-        np.testing.assert_allclose(got[i], reference_keypoints(go[i], transl[i], hand_pose[i]),
-                                   atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(
+            got[i], reference_keypoints(go[i], transl[i], hand_pose[i]), atol=1e-12
+        )
 
 
 def test_keypoints_single_and_batched_shapes():
@@ -152,8 +158,9 @@ def test_from_qpos_inverts_qpos():
     go, transl = rng.normal(size=(10, 3)), rng.normal(scale=0.1, size=(10, 3))
     hand_pose = random_in_range(rng, 10)
     back = from_qpos(qpos(go, transl, hand_pose))
-    np.testing.assert_allclose(mano.keypoints(*back), mano.keypoints(go, transl, hand_pose),
-                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        mano.keypoints(*back), mano.keypoints(go, transl, hand_pose), atol=1e-12
+    )
 
 
 def test_hand_holds_its_pose_under_position_control():

@@ -11,8 +11,17 @@ from pathlib import Path
 import pytest
 from conftest import REPO
 
-IGNORE = shutil.ignore_patterns(".venv", ".git", "build", "dist", "*.egg-info", "__pycache__",
-                                ".pytest_cache", ".ruff_cache", "runs")  # fmt: skip
+IGNORE = shutil.ignore_patterns(
+    ".venv",
+    ".git",
+    "build",
+    "dist",
+    "*.egg-info",
+    "__pycache__",
+    ".pytest_cache",
+    ".ruff_cache",
+    "runs",
+)
 
 
 def run(cmd, **kw):
@@ -26,8 +35,20 @@ def test_wheel_installs_into_a_fresh_venv_and_finds_assets(tmp_path):
     src = tmp_path / "src"
     shutil.copytree(REPO, src, ignore=IGNORE)
     wheels = tmp_path / "wheels"
-    run([sys.executable, "-m", "pip", "wheel", "--no-build-isolation", "--no-deps", "-q",
-         "-w", wheels, src])  # fmt: skip
+    run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-build-isolation",
+            "--no-deps",
+            "-q",
+            "-w",
+            wheels,
+            src,
+        ]
+    )
     (wheel,) = wheels.glob("semgrasp_env-*.whl")
 
     venv = tmp_path / "venv"

@@ -13,6 +13,7 @@ nominal wrist trajectory and finger closing), one per actuator, scaled by the ha
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -112,13 +113,25 @@ class LiftEnv(gym.Env, EzPickle):
         success_weight: float = 10.0,
     ) -> None:
         EzPickle.__init__(
-            self, grasps, protocol=protocol, object_mass=object_mass, friction=friction,
-            lift_height=lift_height, slide_threshold=slide_threshold, render_mode=render_mode,
-            width=width, height=height, physics=physics, keypoint_weight=keypoint_weight,
-            pose_weight=pose_weight, contact_weight=contact_weight,
-            object_velocity_weight=object_velocity_weight, lift_weight=lift_weight,
-            slide_weight=slide_weight, success_weight=success_weight,
-        )  # fmt: skip
+            self,
+            grasps,
+            protocol=protocol,
+            object_mass=object_mass,
+            friction=friction,
+            lift_height=lift_height,
+            slide_threshold=slide_threshold,
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            physics=physics,
+            keypoint_weight=keypoint_weight,
+            pose_weight=pose_weight,
+            contact_weight=contact_weight,
+            object_velocity_weight=object_velocity_weight,
+            lift_weight=lift_weight,
+            slide_weight=slide_weight,
+            success_weight=success_weight,
+        )
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise SemGraspError(
                 f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}"
@@ -134,10 +147,14 @@ class LiftEnv(gym.Env, EzPickle):
         self.render_mode = render_mode
         self.width, self.height = width, height
         self._weights = {
-            "keypoints": keypoint_weight, "pose": pose_weight, "contact": contact_weight,
-            "object_velocity": object_velocity_weight, "lift": lift_weight,
-            "slide": slide_weight, "success": success_weight,
-        }  # fmt: skip
+            "keypoints": keypoint_weight,
+            "pose": pose_weight,
+            "contact": contact_weight,
+            "object_velocity": object_velocity_weight,
+            "lift": lift_weight,
+            "slide": slide_weight,
+            "success": success_weight,
+        }
         install_warning_handler()
         self.hand = self._make_hand()
         self.frame_skip = self.physics.frame_skip
@@ -212,6 +229,7 @@ class LiftEnv(gym.Env, EzPickle):
         d.qpos[scene.hand_qpos] = qpos
         d.qpos[scene.object_qpos : scene.object_qpos + 3] = t
         mujoco.mj_kinematics(m, d)
+        wrist_rot = d.xmat[scene.wrist_body].reshape(3, 3).copy()
         near = np.zeros(len(self.hand.link_bodies))
         fromto = np.zeros(6)
         for g in np.flatnonzero(scene.link_of_geom >= 0):
@@ -220,7 +238,7 @@ class LiftEnv(gym.Env, EzPickle):
                 if dist < CONTACT_DISTANCE_M:
                     near[scene.link_of_geom[g]] = 1.0
                     break
-        placed = (R, t, ref, near)
+        placed = (R, t, ref, near, wrist_rot)
         self._references[index] = placed
         return placed
 
@@ -242,7 +260,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._scene = self._scene_for(grasp.object)
         if self._scene is not previous:
             self._close_renderer()
-        R, t, ref, near = self._place(index)
+        R, t, ref, near, self._wrist_rot_ref = self._place(index)
         scene, m, d = self._scene, self._scene.model, self._scene.data
         self._R_obj0, self._t_obj0 = R, t
         self._ref = ref
@@ -259,9 +277,9 @@ class LiftEnv(gym.Env, EzPickle):
         d.mocap_pos[scene.table_mocap] = 0.0
         d.eq_active[scene.weld] = 1
         self._step_count = 0
-        target = self._nominal(self.protocol.schedule(0.0))
-        d.qpos[scene.hand_qpos] = target
-        d.ctrl[:] = self.hand.ctrl(target)
+        self._target = self._nominal(self.protocol.schedule(0.0))
+        d.qpos[scene.hand_qpos] = self._target
+        d.ctrl[:] = self.hand.ctrl(self._target)
         mujoco.mj_forward(m, d)
         self._warnings0 = scene.warning_count()
         self._released = False
@@ -301,19 +319,19 @@ class LiftEnv(gym.Env, EzPickle):
             self._released = True
         if self.protocol.name == "dgrasp":
             d.mocap_pos[scene.table_mocap, 2] = -self.protocol.table_drop_m * s.lift
-        ctrl = self.hand.ctrl(self._nominal(s)) + a * self._scale
-        lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
-        limited = m.actuator_ctrllimited.astype(bool)
-        d.ctrl[:] = np.where(limited, np.clip(ctrl, lo, hi), ctrl)
+        self._target = self._nominal(s)
+        ctrl = self.hand.ctrl(self._target) + a * self._scale
+        np.clip(ctrl, scene.ctrl_lo, scene.ctrl_hi, out=d.ctrl)
         mujoco.mj_step(m, d, nstep=self.frame_skip)
-        unstable = scene.warning_count() > self._warnings0 or not np.all(np.isfinite(d.qpos))
+        unstable = scene.warning_count() > self._warnings0 or not math.isfinite(d.qpos.sum())
 
         obs = self._observation(s) if not unstable else np.zeros(self.layout.size)
         rel, z = self._object_in_wrist(), float(d.xpos[scene.object_body, 2])
         if self._released and not unstable:
             self._rel_traj.append(rel)
             self._z_traj.append(z)
-            self._max_slide = max(self._max_slide, float(np.linalg.norm(rel - self._rel_traj[0])))
+            slide = rel - self._rel_traj[0]
+            self._max_slide = max(self._max_slide, math.sqrt(slide @ slide))
             self._lift = z - self._z_traj[0]
             if self.protocol.name == "dgrasp" and s.lift > 0.05:
                 self._touched_table |= self._object_touches_table()
@@ -323,11 +341,15 @@ class LiftEnv(gym.Env, EzPickle):
         if terminated:
             if self._rel_traj:
                 self._verdict = judge_lift(
-                    self._rel_traj, self._z_traj, slide_threshold=self.slide_threshold,
-                    min_lift=0.5 * self.protocol.lift_height if self.protocol.name == "semgrasp"
+                    self._rel_traj,
+                    self._z_traj,
+                    slide_threshold=self.slide_threshold,
+                    min_lift=0.5 * self.protocol.lift_height
+                    if self.protocol.name == "semgrasp"
                     else -np.inf,
-                    unstable=unstable, touched_table=self._touched_table,
-                )  # fmt: skip
+                    unstable=unstable,
+                    touched_table=self._touched_table,
+                )
             else:
                 failure = "unstable" if unstable else "not lifted"
                 self._verdict = LiftVerdict(False, float(self._max_slide), 0.0, failure)
@@ -366,8 +388,12 @@ class LiftEnv(gym.Env, EzPickle):
             return False
         g = d.contact.geom[:n]
         obj = scene.is_object_geom
-        return bool(np.any((obj[g[:, 0]] & (g[:, 1] == scene.table_geom))
-                           | (obj[g[:, 1]] & (g[:, 0] == scene.table_geom))))  # fmt: skip
+        return bool(
+            np.any(
+                (obj[g[:, 0]] & (g[:, 1] == scene.table_geom))
+                | (obj[g[:, 1]] & (g[:, 0] == scene.table_geom))
+            )
+        )
 
     def _contacts(self) -> NDArray[np.float64]:
         d, scene = self._scene.data, self._scene
@@ -390,9 +416,8 @@ class LiftEnv(gym.Env, EzPickle):
         p_o, R_o = d.xpos[body], d.xmat[body].reshape(3, 3)
         goal = self._ref.keypoints_object @ R_o.T + p_o
         kp = d.site_xpos[scene.keypoint_sites]
-        target = self._nominal(s)
-        R_ref = Rotation.from_euler("XYZ", self._ref.qpos[3:6]).as_matrix()
-        rot_err = Rotation.from_matrix(R_w.T @ R_ref).as_rotvec()
+        target = self._target
+        rot_err = _rotvec(R_w.T @ self._wrist_rot_ref)
         v_o = d.qvel[scene.object_qvel : scene.object_qvel + 3] - qd[:3]
         w_o = R_o @ d.qvel[scene.object_qvel + 3 : scene.object_qvel + 6]
         phase = np.zeros(4)
@@ -494,6 +519,14 @@ class LiftEnv(gym.Env, EzPickle):
 
     def close(self) -> None:
         self._close_renderer()
+
+
+def _rotvec(R: NDArray) -> NDArray[np.float64]:
+    """Axis-angle (3,) of a rotation matrix, through MuJoCo's C routines (fast)."""
+    quat, vel = np.empty(4), np.empty(3)
+    mujoco.mju_mat2Quat(quat, R.ravel())
+    mujoco.mju_quat2Vel(vel, quat, 1.0)
+    return vel
 
 
 def _quat(R: NDArray) -> NDArray[np.float64]:

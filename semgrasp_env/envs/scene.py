@@ -45,6 +45,8 @@ class LiftScene:
     keypoint_sites: np.ndarray
     link_of_geom: np.ndarray  # (ngeom,) index into the hand's link_bodies, or -1
     is_object_geom: np.ndarray  # (ngeom,) bool
+    ctrl_lo: np.ndarray  # (nu,) lower control bound (-inf where unlimited)
+    ctrl_hi: np.ndarray
     unstable_warnings: tuple[int, ...] = (
         int(mujoco.mjtWarning.mjWARN_BADQACC),
         int(mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -133,6 +135,9 @@ def build_scene(
     is_object_geom[object_geoms] = True
     if friction is not None:
         model.geom_friction[object_geoms, 0] = friction
+    limited = model.actuator_ctrllimited.astype(bool)
+    ctrl_lo = np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf)
+    ctrl_hi = np.where(limited, model.actuator_ctrlrange[:, 1], np.inf)
     return LiftScene(
         model=model,
         data=data,
@@ -151,4 +156,6 @@ def build_scene(
         keypoint_sites=np.array([model.site(pre + s).id for s in hand.keypoint_sites]),
         link_of_geom=link_of_geom,
         is_object_geom=is_object_geom,
+        ctrl_lo=ctrl_lo,
+        ctrl_hi=ctrl_hi,
     )
