@@ -9,9 +9,12 @@ from __future__ import annotations
 
 __all__ = [
     "AssetError",
+    "ConfigError",
+    "DecompositionError",
     "GraspFileError",
     "GraspValidationError",
     "ManoRangeWarning",
+    "MeshError",
     "NonZeroBetasWarning",
     "SemGraspError",
 ]
@@ -23,6 +26,22 @@ class SemGraspError(Exception):
 
 class AssetError(SemGraspError):
     """A bundled or user asset (mesh, model, policy) is missing or unusable."""
+
+
+class MeshError(AssetError):
+    """A mesh file cannot be used as an object (unreadable, empty, not a solid, wrong units).
+
+    The message names the file, what is wrong and the fix (e.g. the ``scale`` that would
+    bring a mesh in millimetres to metres).
+    """
+
+
+class DecompositionError(AssetError):
+    """Convex decomposition (CoACD) of an object mesh failed or produced no usable hull."""
+
+
+class ConfigError(SemGraspError, ValueError):
+    """A configuration value (a dataclass field, a keyword argument) is out of range."""
 
 
 class GraspFileError(SemGraspError):

@@ -1,0 +1,106 @@
+"""Objects: CoACD decomposition time, hull count and fidelity per bundled object; cached load time.
+
+Usage (from the repository root)::
+
+    .venv/bin/python benchmarks/objects.py                       # default threshold
+    .venv/bin/python benchmarks/objects.py --thresholds 0.02,0.05,0.1
+    .venv/bin/python benchmarks/objects.py --objects mug,bowl --repeat 50
+
+For each threshold and object it runs CoACD afresh (never from the cache; the cache is a
+temporary folder, so nothing of yours is touched) and prints wall time, hull count, the
+largest hull's vertex count, and the exact volume IoU / excess / missing fractions of the
+union of hulls against the solid (``semgrasp_env.objects.fidelity``). Then it times a cached
+``load_object`` (hulls read from ``cache_dir("hulls")`` or the bundled ``hulls.npz``):
+median and worst of ``--repeat`` loads.
+
+Timings depend on the machine and its load; CoACD is single-threaded here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--thresholds", default=None,
+                        help="comma-separated CoACD thresholds (default: the package default)")
+    parser.add_argument("--max-hulls", type=int, default=None,
+                        help="hull cap (default: the package default)")
+    parser.add_argument("--max-hull-vertices", type=int, default=None,
+                        help="vertex cap per hull (default: the package default)")
+    parser.add_argument("--objects", default=None, help="comma-separated names (default: all)")
+    parser.add_argument("--repeat", type=int, default=20, help="cached loads to time")
+    parser.add_argument("--no-decompose", action="store_true",
+                        help="only time cached loads")  # fmt: skip
+    args = parser.parse_args(argv)
+    os.environ.setdefault("SEMGRASP_ENV_CACHE", tempfile.mkdtemp(prefix="semgrasp-bench-"))
+
+    from semgrasp_env.objects import DecompositionConfig, decompose, load_object
+    from semgrasp_env.objects.decomposition import DEFAULT_THRESHOLD
+    from semgrasp_env.objects.fidelity import hull_fidelity
+    from semgrasp_env.objects.mesh_io import read_mesh
+    from semgrasp_env.objects.registry import bundled_names, object_info
+
+    names = args.objects.split(",") if args.objects else bundled_names()
+    thresholds = (
+        [float(t) for t in args.thresholds.split(",")] if args.thresholds else [DEFAULT_THRESHOLD]
+    )
+    if not args.no_decompose:
+        print(f"{'threshold':>9} {'object':>8} {'faces':>5} {'sec':>6} {'hulls':>5} "
+              f"{'maxvert':>7} {'IoU':>6} {'excess%':>7} {'missing%':>8} {'dev_mm':>6} "
+              f"{'dev95mm':>7} {'cov95mm':>7}")  # fmt: skip
+        for threshold in thresholds:
+            caps = {"max_hulls": args.max_hulls, "max_hull_vertices": args.max_hull_vertices}
+            config = DecompositionConfig(
+                threshold=threshold, **{k: v for k, v in caps.items() if v is not None}
+            )
+            rows = []
+            for name in names:
+                info = object_info(name)
+                mesh = read_mesh(f"{info['folder']}/{info.get('mesh', 'mesh.obj')}")
+                start = time.perf_counter()
+                result = decompose(mesh, config, cache=False, progress=False)
+                seconds = time.perf_counter() - start
+                fid = hull_fidelity(mesh, result.hulls)
+                maxvert = max(len(h.vertices) for h in result.hulls)
+                rows.append((seconds, len(result.hulls), fid))
+                print(f"{threshold:9.3f} {name:>8} {len(mesh.faces):5d} {seconds:6.1f} "
+                      f"{len(result.hulls):5d} {maxvert:7d} {fid.iou:6.3f} "
+                      f"{100 * fid.excess:7.2f} {100 * fid.missing:8.2f} "
+                      f"{1000 * fid.surface_mean:6.2f} {1000 * fid.surface_p95:7.2f} "
+                      f"{1000 * fid.coverage_p95:7.2f}", flush=True)  # fmt: skip
+            secs, counts, fids = zip(*rows, strict=True)
+            print(f"{threshold:9.3f} {'ALL':>8} {'':5} {sum(secs):6.1f} "
+                  f"{statistics.mean(counts):5.1f} {'':7} "
+                  f"{statistics.mean(f.iou for f in fids):6.3f} "
+                  f"{100 * statistics.mean(f.excess for f in fids):7.2f} "
+                  f"{100 * statistics.mean(f.missing for f in fids):8.2f} "
+                  f"{1000 * statistics.mean(f.surface_mean for f in fids):6.2f} "
+                  f"{1000 * statistics.mean(f.surface_p95 for f in fids):7.2f} "
+                  f"{1000 * statistics.mean(f.coverage_p95 for f in fids):7.2f}   "
+                  f"(worst IoU {min(f.iou for f in fids):.3f}, worst dev95 "
+                  f"{1000 * max(f.surface_p95 for f in fids):.2f} mm, max hulls {max(counts)})",
+                  flush=True)  # fmt: skip
+
+    print(f"\ncached load_object ({args.repeat} loads each; first load warms the OS cache)")
+    print(f"{'object':>8} {'hulls':>5} {'median ms':>9} {'worst ms':>8}")
+    for name in names:
+        load_object(name)
+        times = []
+        for _ in range(args.repeat):
+            start = time.perf_counter()
+            asset = load_object(name)
+            times.append(1000 * (time.perf_counter() - start))
+        print(f"{name:>8} {len(asset.hulls):5d} {statistics.median(times):9.2f} "
+              f"{max(times):8.2f}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
