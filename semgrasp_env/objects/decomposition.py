@@ -26,11 +26,13 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import json
 import os
 import tempfile
 import threading
 import time
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -117,7 +119,7 @@ class HullSet(NamedTuple):
         hulls: Convex pieces (closed, outward normals).
         params: The :class:`DecompositionConfig` parameters that made them.
         mesh_hash: :func:`mesh_hash` of the mesh they were computed from.
-        seconds: Wall time of the CoACD run that made them (s, as recorded in the file).
+        seconds: Wall time of the CoACD run that made them (s; 0 when read from disk).
         origin: "computed" (this call ran CoACD), "cache" or "file" (loaded from disk).
     """
 
@@ -195,10 +197,14 @@ def decompose(
 
 
 def save_hulls(path: str | Path, hulls: HullSet) -> None:
-    """Write hulls to a compact ``.npz`` (float32 vertices, int32 faces), atomically."""
+    """Write hulls to a compact ``.npz`` (float32 vertices, int32 faces), atomically.
+
+    The file is byte-for-byte deterministic (fixed zip timestamps, no timings), so
+    regenerating the bundled hulls leaves git clean.
+    """
     path = Path(path)
     meta = {"format": HULL_FORMAT, "mesh_hash": hulls.mesh_hash, "params": hulls.params,
-            "seconds": round(float(hulls.seconds), 3), "coacd": _coacd_version()}  # fmt: skip
+            "coacd": _coacd_version()}  # fmt: skip
     arrays = {
         "vertices": np.vstack([h.vertices for h in hulls.hulls]).astype(np.float32),
         "faces": np.vstack([h.faces for h in hulls.hulls]).astype(np.int32),
@@ -209,8 +215,15 @@ def save_hulls(path: str | Path, hulls: HullSet) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
     try:
-        with os.fdopen(fd, "wb") as handle:
-            np.savez_compressed(handle, **arrays)
+        with os.fdopen(fd, "wb") as handle, zipfile.ZipFile(
+            handle, "w", compression=zipfile.ZIP_DEFLATED
+        ) as archive:
+            for key, value in arrays.items():
+                info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                buffer = io.BytesIO()
+                np.lib.format.write_array(buffer, value, allow_pickle=False)
+                archive.writestr(info, buffer.getvalue())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -244,7 +257,7 @@ def load_hulls(path: str | Path, *, origin: str = "file") -> HullSet:
     v_ends, f_ends = np.cumsum(vertex_counts), np.cumsum(face_counts)
     for v1, f1, nv, nf in zip(v_ends, f_ends, vertex_counts, face_counts, strict=True):
         hulls.append(trimesh.Trimesh(vertices[v1 - nv : v1], faces[f1 - nf : f1], process=False))
-    return HullSet(tuple(hulls), meta["params"], meta["mesh_hash"], float(meta["seconds"]), origin)
+    return HullSet(tuple(hulls), meta["params"], meta["mesh_hash"], 0.0, origin)
 
 
 # ----------------------------------------------------------------------------- internals

@@ -248,10 +248,11 @@ def _has_volume(mesh: trimesh.Trimesh, extent: float) -> bool:
     if extent <= 0:
         return False
     try:
-        hull = mesh.convex_hull
+        with np.errstate(invalid="ignore", divide="ignore"):  # 0/0 for a flat hull
+            hull = mesh.convex_hull
+            return bool(hull.volume > 1e-6 * extent**3)
     except Exception:  # qhull fails on coplanar/colinear input
         return False
-    return bool(hull.volume > 1e-6 * extent**3)
 
 
 def _close_holes(

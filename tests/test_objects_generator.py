@@ -1,0 +1,33 @@
+"""The bundled objects are what assets/objects/generate.py makes (deterministic, in sync)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+from semgrasp_env.objects import read_mesh
+
+
+@pytest.fixture(scope="module")
+def generator():
+    spec = importlib.util.spec_from_file_location("generate", REPO / "assets/objects/generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_committed_meshes_match_the_generator(generator):
+    for obj in generator.OBJECTS:
+        mesh, ranges = generator.build(obj)
+        folder = REPO / "assets/objects" / obj.name
+        committed = read_mesh(folder / "mesh.obj")
+        meta = json.loads((folder / "meta.json").read_text())
+        assert len(committed.faces) == len(mesh.faces), obj.name
+        np.testing.assert_allclose(committed.bounds, mesh.bounds, atol=2e-6)
+        np.testing.assert_allclose(committed.volume, mesh.volume, rtol=1e-4)
+        assert meta["parts"] == (ranges if len(ranges) > 1 else {})
+        assert meta["mass"] == obj.mass and meta["category"] == obj.category
