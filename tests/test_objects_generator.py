@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -14,10 +15,15 @@ from semgrasp_env.objects import read_mesh
 
 @pytest.fixture(scope="module")
 def generator():
-    spec = importlib.util.spec_from_file_location("generate", REPO / "assets/objects/generate.py")
+    name = "semgrasp_objects_generate"
+    spec = importlib.util.spec_from_file_location(name, REPO / "assets/objects/generate.py")
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    sys.modules[name] = module  # dataclasses look their module up there
+    try:
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        sys.modules.pop(name, None)
 
 
 def test_committed_meshes_match_the_generator(generator):

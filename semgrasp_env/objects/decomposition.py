@@ -7,15 +7,25 @@ Wei et al. 2022) with :class:`DecompositionConfig` and keeps the result in
 as loaded, before any ``scale``: CoACD normalises its input, so the hulls of a scaled mesh
 are the scaled hulls) and every parameter. A cached load takes a few milliseconds.
 
-Default parameters (measured on the 12 bundled objects with ``benchmarks/objects.py
---thresholds 0.02,0.04,0.05,0.08,0.1``; volume IoU of the union of hulls against the solid,
-and the hull volume outside the solid in % of the solid's volume):
+Default parameters, measured on the 12 bundled objects with ``benchmarks/objects.py
+--thresholds 0.02,0.03,0.05,0.08`` (caps 64 hulls x 128 vertices; means over the objects;
+IoU: exact volume IoU of the union of hulls with the solid; excess: hull volume outside the
+solid in % of its volume; dev95: 95th-percentile distance by which the collision surface
+stands out of the object's surface, worst object in brackets; CoACD seconds for all 12 on a
+loaded 2-core machine)::
 
-==========  ======  ========  ==========  =========
-threshold   hulls   IoU mean  IoU worst   excess %
-==========  ======  ========  ==========  =========
-(filled in by measurement, see DEFAULT_THRESHOLD below)
-==========  ======  ========  ==========  =========
+    threshold  hulls (mug/pitcher/bowl)  IoU mean (worst)  excess %  dev95 mm (worst)   CoACD s
+    0.02       20.6  (55/63/64)          0.967 (0.782)     3.4       0.34 (2.40 bowl)   71
+    0.03       16.0  (40/43/64)          0.958 (0.780)     4.3       0.44 (2.37 bowl)   93
+    0.05       12.0  (25/27/62)          0.928 (0.759)     8.0       0.88 (2.91 pitcher) 63
+    0.08        8.0  (16/22/33)          0.859 (0.651)    18.6       2.21 (7.64 spatula) 31
+
+0.03 keeps the collision surface within half a millimetre of the object (p95, mean over the
+set) like 0.02 but with a fifth fewer hulls (0.02 puts the mug and pitcher close to the cap);
+0.05 doubles the surface error and fills a third of the pitcher's handle opening and spout.
+The bowl (a 5 mm curved shell) hits the 64-hull cap at every threshold up to 0.05; its
+pieces stand out of the shell by at most ~2.4 mm (p95). Single convex objects (ball, box,
+can, pen) are one or two hulls; the 128-vertex cap shrinks the ball by ~1.4 mm (p95).
 
 Caps: at most :data:`MAX_HULLS` hulls per object (CoACD merges the closest pieces beyond
 that) and :data:`MAX_HULL_VERTICES` vertices per hull (CoACD decimates each hull); both
