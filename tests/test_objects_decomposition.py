@@ -143,3 +143,9 @@ def test_coacd_failure_is_reported(monkeypatch):
     monkeypatch.setattr(dec, "_coacd", fail)
     with pytest.raises(DecompositionError, match=r"CoACD failed \(RuntimeError: segfault"):
         decompose(trimesh.creation.box((0.03, 0.03, 0.03)), cache=False, progress=False)
+
+
+def test_progress_is_shown_while_coacd_runs(capsys):
+    decompose(trimesh.creation.box((0.03, 0.03, 0.03)), cache=False, progress=True,
+              label="cube.obj")  # fmt: skip
+    assert "CoACD cube.obj (threshold 0.03)" in capsys.readouterr().err
