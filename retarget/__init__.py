@@ -1,1 +1,7 @@
-"""Keypoint fitting of MANO grasps to the Shadow hand (see issue: Shadow hand + retargeter)."""
+"""Keypoint fitting of MANO grasps to the Shadow hand, on mink."""
+
+from retarget.config import RetargetConfig
+from retarget.fit import ShadowFit
+from retarget.solver import Retargeter
+
+__all__ = ["RetargetConfig", "Retargeter", "ShadowFit"]

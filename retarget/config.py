@@ -1,0 +1,139 @@
+"""The validated configuration of the MANO -> Shadow keypoint retargeter."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
+
+from retarget.errors import RetargetConfigError
+
+if TYPE_CHECKING:
+    from retarget.solver import Retargeter
+
+__all__ = ["RetargetConfig"]
+
+
+@dataclass(frozen=True)
+class RetargetConfig:
+    """Weights, offsets and iteration budget of the keypoint fit (immutable, validated).
+
+    Costs follow mink's convention: a task's error is multiplied by its weight and the
+    solver minimises the sum of squares, so a weight is "cost per unit of error". The
+    keypoint weights are per metre; the others say how many metres of keypoint error one
+    unit of their error is worth (e.g. ``palm_orientation_weight=0.01`` trades 1 rad of
+    palm rotation against 1 cm of fingertip error).
+
+    Attributes:
+        tip_weight: Weight of the five fingertip pads (per metre).
+        distal_weight: Weight of the DIP joints and the thumb IP (per metre).
+        middle_weight: Weight of the PIP joints and the thumb MCP (per metre).
+        knuckle_weight: Weight of the MCP knuckles and the thumb CMC (per metre).
+        wrist_weight: Weight of the wrist keypoint (per metre).
+        palm_orientation_weight: Weight of the palm frame's orientation (per radian).
+        tip_inset_m: Per finger (thumb, index, middle, ring, pinky): how far back from the
+            MANO tip keypoint, along the distal bone, the Shadow pad site is placed
+            (MANO tips are at the end of the finger, Shadow pad sites under the pad
+            centre), metres.
+        limit_weight: Weight of the joint-limit loss (per radian beyond the margin);
+            0 disables it.
+        limit_margin_rad: The limit loss starts this far inside each joint's range.
+        coupling_weight: Weight of the distal coupling task (per metre of coupling
+            tendon length away from 0, i.e. J0 = 1.142 J1); 0 disables it.
+        hard_coupling: Also enforce the model's coupling-tendon range as a hard QP
+            constraint (exact: the tendon length is linear in the joints).
+        posture_weight: Weight of the posture regulariser pulling the finger joints to
+            the open hand (per radian).
+        penetration_weight: Weight of the penetration loss when an object is given (per
+            metre of depth).
+        penetration_clearance_m: Extra clearance the penetration loss keeps, metres.
+        max_iterations: Iteration budget (one mink QP per iteration).
+        step_tol_rad: Stop when the largest joint step is below this (rad or m).
+        damping: mink's global Levenberg-Marquardt damping.
+        keypoint_lm_damping: mink ``lm_damping`` of the keypoint task (damps the steps
+            while targets are far, e.g. unreachable).
+        unreachable_tip_m: A fit is flagged unreachable when a fingertip residual
+            exceeds this, metres.
+        solver: qpsolvers backend used by mink.
+    """
+
+    tip_weight: float = 1.0
+    distal_weight: float = 0.2
+    middle_weight: float = 0.2
+    knuckle_weight: float = 0.2
+    wrist_weight: float = 0.3
+    palm_orientation_weight: float = 0.01
+    tip_inset_m: tuple[float, float, float, float, float] = (0.010, 0.009, 0.009, 0.009, 0.008)
+    limit_weight: float = 0.05
+    limit_margin_rad: float = 0.02
+    coupling_weight: float = 1.0
+    hard_coupling: bool = True
+    posture_weight: float = 1e-3
+    penetration_weight: float = 2.0
+    penetration_clearance_m: float = 0.0
+    max_iterations: int = 8
+    step_tol_rad: float = 1e-3
+    damping: float = 1e-6
+    keypoint_lm_damping: float = 0.0
+    unreachable_tip_m: float = 0.01
+    solver: str = "daqp"
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("max_iterations",):
+                if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                    raise RetargetConfigError(
+                        f"RetargetConfig.{f.name} must be an integer >= 1, got {value!r}"
+                    )
+            elif f.name == "hard_coupling":
+                if not isinstance(value, bool):
+                    raise RetargetConfigError(
+                        f"RetargetConfig.hard_coupling must be True or False, got {value!r}"
+                    )
+            elif f.name == "solver":
+                if not isinstance(value, str) or not value:
+                    raise RetargetConfigError(
+                        f"RetargetConfig.solver must name a qpsolvers backend, got {value!r}"
+                    )
+            elif f.name == "tip_inset_m":
+                if (
+                    not isinstance(value, tuple)
+                    or len(value) != 5
+                    or not all(_finite_number(v) and 0.0 <= v <= 0.03 for v in value)
+                ):
+                    raise RetargetConfigError(
+                        "RetargetConfig.tip_inset_m must be a tuple of 5 distances in "
+                        f"[0, 0.03] m (thumb, index, middle, ring, pinky), got {value!r}"
+                    )
+            else:
+                if not _finite_number(value) or value < 0.0:
+                    raise RetargetConfigError(
+                        f"RetargetConfig.{f.name} must be a finite number >= 0, got {value!r}"
+                    )
+        if self.tip_weight <= 0.0:
+            raise RetargetConfigError(
+                "RetargetConfig.tip_weight must be > 0: the fingertips are what the fit is for"
+            )
+        if self.limit_margin_rad > 0.5:
+            raise RetargetConfigError(
+                f"RetargetConfig.limit_margin_rad must be <= 0.5 rad, got {self.limit_margin_rad}"
+            )
+        if self.step_tol_rad <= 0.0:
+            raise RetargetConfigError("RetargetConfig.step_tol_rad must be > 0")
+        if self.unreachable_tip_m <= 0.0:
+            raise RetargetConfigError("RetargetConfig.unreachable_tip_m must be > 0")
+
+    def build(self) -> Retargeter:
+        """Return a :class:`retarget.Retargeter` using this configuration."""
+        from retarget.solver import Retargeter
+
+        return Retargeter(self)
+
+
+def _finite_number(value: object) -> bool:
+    return (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and math.isfinite(float(value))
+    )

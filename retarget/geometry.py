@@ -1,0 +1,137 @@
+"""Object geometry for the penetration loss: signed distances of convex hulls.
+
+The retargeter does not depend on how objects are stored: it takes any
+:class:`SignedDistance` (a callable ``points (K, 3) -> (distance (K,), normal (K, 3))``,
+negative inside, ``normal`` the unit outward gradient) or convex-hull vertices, which
+:class:`HullSDF` turns into one (a union of convex pieces, e.g. a CoACD decomposition).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import ConvexHull, QhullError
+
+from retarget.errors import RetargetInputError
+
+__all__ = ["HullSDF", "SignedDistance", "as_signed_distance", "transformed"]
+
+
+@runtime_checkable
+class SignedDistance(Protocol):
+    """Signed distance to an object's surface, in the object frame."""
+
+    def __call__(
+        self, points: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Return ``(distance (K,), normal (K, 3))`` for points (K, 3): distance in metres,
+        negative inside; normal the unit outward direction of increasing distance."""
+        ...
+
+
+class HullSDF:
+    """Signed distance of a union of convex hulls.
+
+    Each hull is the intersection of its facets' half-spaces ``n . x + d <= 0``; its
+    distance is ``max_i (n_i . x + d_i)``: exact inside and across faces, a lower bound
+    near edges and corners outside (which only makes the loss act a little early).
+    The union's distance is the minimum over hulls.
+
+    Attributes:
+        equations: One (F, 4) array per hull: unit outward normals and offsets.
+    """
+
+    def __init__(self, hulls: Sequence[ArrayLike] | None = None, *, equations=None) -> None:
+        """Build from hull vertices (each (V, 3), V >= 4, metres) or ready equations.
+
+        Raises:
+            RetargetInputError: If a hull is malformed or flat.
+        """
+        if equations is not None:
+            self.equations = [np.asarray(e, dtype=float) for e in equations]
+            return
+        if hulls is None or len(hulls) == 0:
+            raise RetargetInputError("HullSDF needs at least one convex hull (V, 3) of vertices")
+        eqs = []
+        for i, verts in enumerate(hulls):
+            v = np.asarray(verts, dtype=float)
+            if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 4 or not np.isfinite(v).all():
+                raise RetargetInputError(
+                    f"object hull {i} must be a finite (V, 3) vertex array with V >= 4, "
+                    f"got shape {v.shape}"
+                )
+            try:
+                eqs.append(ConvexHull(v).equations.copy())
+            except QhullError as exc:
+                raise RetargetInputError(f"object hull {i} is flat or degenerate: {exc}") from exc
+        self.equations = eqs
+
+    def __call__(self, points: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        p = np.asarray(points, dtype=float)
+        best_d = np.full(p.shape[0], np.inf)
+        best_n = np.zeros((p.shape[0], 3))
+        for eq in self.equations:
+            vals = p @ eq[:, :3].T + eq[:, 3]
+            face = np.argmax(vals, axis=1)
+            d = vals[np.arange(p.shape[0]), face]
+            closer = d < best_d
+            best_d = np.where(closer, d, best_d)
+            best_n[closer] = eq[face[closer], :3]
+        return best_d, best_n
+
+    def transformed(self, rotation: ArrayLike, translation: ArrayLike) -> HullSDF:
+        """The same hulls seen from a frame F where ``x_object = R x_F + t``."""
+        r = np.asarray(rotation, dtype=float)
+        t = np.asarray(translation, dtype=float)
+        out = []
+        for eq in self.equations:
+            n = eq[:, :3]
+            out.append(np.column_stack([n @ r, n @ t + eq[:, 3]]))
+        return HullSDF(equations=out)
+
+
+class _TransformedSDF:
+    def __init__(self, sdf: SignedDistance, rotation: NDArray, translation: NDArray) -> None:
+        self._sdf, self._r, self._t = sdf, rotation, translation
+
+    def __call__(self, points: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        d, n = self._sdf(points @ self._r.T + self._t)
+        return np.asarray(d, dtype=float), np.asarray(n, dtype=float) @ self._r
+
+
+def transformed(sdf: SignedDistance, rotation: ArrayLike, translation: ArrayLike):
+    """Express ``sdf`` in a frame F where ``x_object = R x_F + t``."""
+    r = np.asarray(rotation, dtype=float)
+    t = np.asarray(translation, dtype=float)
+    if isinstance(sdf, HullSDF):
+        return sdf.transformed(r, t)
+    return _TransformedSDF(sdf, r, t)
+
+
+def as_signed_distance(geometry: object) -> SignedDistance | None:
+    """Turn object geometry into a :class:`SignedDistance`.
+
+    Accepts None (no object), a signed-distance callable, one hull's vertices (V, 3), a
+    sequence of hulls' vertices, or objects with a ``vertices`` attribute (e.g. trimesh
+    meshes, whose convex hull is used), alone or in a sequence.
+
+    Raises:
+        RetargetInputError: If the geometry is none of these.
+    """
+    if geometry is None:
+        return None
+    if isinstance(geometry, HullSDF) or callable(geometry):
+        return geometry  # type: ignore[return-value]
+    if hasattr(geometry, "vertices"):
+        return HullSDF([np.asarray(geometry.vertices)])
+    if isinstance(geometry, np.ndarray) and geometry.ndim == 2:
+        return HullSDF([geometry])
+    if isinstance(geometry, (list, tuple)):
+        return HullSDF([np.asarray(getattr(g, "vertices", g)) for g in geometry])
+    raise RetargetInputError(
+        "object geometry must be None, a signed-distance callable, hull vertices (V, 3), "
+        f"or a sequence of hulls; got {type(geometry).__name__}"
+    )

@@ -1,0 +1,308 @@
+"""The keypoint-fitting solver: mink differential IK iterated to convergence.
+
+Per grasp (see :meth:`Retargeter.fit`):
+
+1. Targets: the 21 MANO keypoints, tips moved back by ``tip_inset_m``
+   (:mod:`retarget.keypoint_map`).
+2. Wrist initialisation: the Shadow palm frame is put on the MANO palm frame
+   (:func:`semgrasp_env.shadow.palm_frame`, built from the wrist and the index, middle
+   and ring knuckles on both hands), fingers start open (the neutral posture). The solve
+   runs in that initial wrist frame, so the wrist's Euler hinges start at 0, far from
+   their gimbal lock, and the targets are expressed there.
+3. Iterations of :func:`mink.solve_ik` (one QP each, dt = 1, i.e. Gauss-Newton steps)
+   over the tasks: keypoints (:class:`retarget.tasks.KeypointTask`), palm orientation
+   (:class:`mink.FrameTask`), joint-limit loss (:class:`retarget.tasks.JointLimitTask`),
+   distal coupling (:class:`retarget.tasks.CouplingTask`), posture
+   (:class:`mink.PostureTask`) and, with an object, penetration
+   (:class:`retarget.tasks.PenetrationTask`); limits: mink's hard
+   :class:`mink.ConfigurationLimit` and the exact :class:`retarget.CouplingLimit`.
+   Stops after ``max_iterations`` or when the largest step is below ``step_tol_rad``.
+4. The wrist pose is mapped back to the object frame.
+
+Unreachable targets never raise: the fit reports its residuals and the flag.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mink
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from retarget.config import RetargetConfig
+from retarget.coupling import coupling_from_model
+from retarget.coupling_limit import CouplingLimit
+from retarget.errors import RetargetInputError
+from retarget.fit import ShadowFit
+from retarget.geometry import SignedDistance, transformed
+from retarget.keypoint_map import keypoint_weights, targets_from_keypoints
+from retarget.tasks import CouplingTask, JointLimitTask, KeypointTask, PenetrationTask
+from semgrasp_env.mano.constants import TIP_KEYPOINTS
+from semgrasp_env.shadow.constants import KEYPOINT_SITES, NQ, PALM_FRAME_SITE, WRIST_BODY
+from semgrasp_env.shadow.frames import palm_frame, wrist_pose, wrist_qpos
+
+__all__ = ["Retargeter", "check_keypoints", "limit_violation"]
+
+
+def check_keypoints(keypoints: ArrayLike, *, batched: bool) -> NDArray[np.float64]:
+    """Validate keypoints: (21, 3) (or (N, 21, 3) when ``batched``), finite, metres.
+
+    Raises:
+        RetargetInputError: Naming the wrong shape or the first non-finite grasp.
+    """
+    try:
+        k = np.asarray(keypoints, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise RetargetInputError(f"keypoints must be a numeric array: {exc}") from exc
+    want = "(N, 21, 3)" if batched else "(21, 3)"
+    if k.shape[-2:] != (21, 3) or k.ndim != (3 if batched else 2):
+        raise RetargetInputError(
+            f"keypoints must have shape {want} (21 keypoints in the DESIGN.md order, "
+            f"x y z in metres, object frame), got {k.shape}"
+        )
+    bad = ~np.isfinite(k).reshape(-1 if batched else 1, 63).all(axis=1)
+    if bad.any():
+        where = f"grasp {int(np.argmax(bad))}" if batched else "the grasp"
+        raise RetargetInputError(f"keypoints of {where} contain NaN or inf")
+    span = np.ptp(k, axis=-2).max(axis=-1)
+    if np.any(span > 1.0):
+        where = f"grasp {int(np.argmax(span > 1.0))}" if batched else "the grasp"
+        raise RetargetInputError(
+            f"keypoints of {where} span more than 1 m: they look like millimetres; "
+            "convert them to metres"
+        )
+    if np.any(span < 1e-4):
+        where = f"grasp {int(np.argmax(span < 1e-4))}" if batched else "the grasp"
+        raise RetargetInputError(f"keypoints of {where} are all (nearly) the same point")
+    return k
+
+
+def limit_violation(model: mujoco.MjModel, qpos: ArrayLike) -> float:
+    """Largest distance of a limited joint outside its range (0 when all inside)."""
+    q = np.asarray(qpos, dtype=float)
+    lim = model.jnt_limited.astype(bool)
+    rng = model.jnt_range[lim]
+    v = q[model.jnt_qposadr[lim]]
+    return float(np.max(np.maximum(rng[:, 0] - v, v - rng[:, 1]), initial=0.0))
+
+
+class Retargeter:
+    """Fits Shadow configurations to MANO keypoints (build one, fit many).
+
+    Attributes:
+        config: The configuration (never modified).
+        model: The Shadow hand model (:func:`semgrasp_env.shadow.hand_model`).
+        configuration: The mink configuration the iterations run on.
+        tasks: The mink tasks without the penetration task.
+        limits: The mink limits.
+        neutral: The starting configuration in the solve frame (wrist at 0, open hand).
+    """
+
+    def __init__(self, config: RetargetConfig, model: mujoco.MjModel | None = None) -> None:
+        """Build the tasks and limits.
+
+        Args:
+            config: The retargeting configuration.
+            model: A compiled :func:`semgrasp_env.shadow.hand_model` (built if None).
+        """
+        from semgrasp_env.shadow.model import hand_model
+
+        self.config = config
+        self.model = hand_model() if model is None else model
+        if self.model.nq != NQ:
+            raise RetargetInputError(
+                f"the model has nq={self.model.nq}; pass semgrasp_env.shadow.hand_model()"
+            )
+        self.configuration = mink.Configuration(self.model)
+        self.coupling = coupling_from_model(self.model)
+        self.keypoint_task = KeypointTask(
+            self.model,
+            KEYPOINT_SITES,
+            keypoint_weights(config),
+            lm_damping=config.keypoint_lm_damping,
+        )
+        self.palm_task = mink.FrameTask(
+            PALM_FRAME_SITE,
+            "site",
+            position_cost=0.0,
+            orientation_cost=config.palm_orientation_weight,
+        )
+        wrist_dofs = self._wrist_dofs()
+        posture_cost = np.full(self.model.nv, config.posture_weight)
+        posture_cost[wrist_dofs] = 0.0
+        self.posture_task = mink.PostureTask(self.model, cost=posture_cost)
+        self.neutral = self._neutral()
+        self.posture_task.set_target(self.neutral)
+        self.tasks: list[mink.Task] = [self.keypoint_task, self.palm_task, self.posture_task]
+        if config.limit_weight > 0:
+            self.tasks.append(
+                JointLimitTask(self.model, config.limit_weight, config.limit_margin_rad)
+            )
+        if config.coupling_weight > 0:
+            self.tasks.append(CouplingTask(self.coupling, config.coupling_weight))
+        self.limits: list[mink.Limit] = [mink.ConfigurationLimit(self.model)]
+        if config.hard_coupling:
+            self.limits.append(CouplingLimit(self.coupling))
+        self.penetration_task = PenetrationTask(
+            self.model, config.penetration_weight, config.penetration_clearance_m
+        )
+        # The palm-frame site's pose in the wrist frame (rigid), for the initialisation.
+        self.configuration.update(self.neutral)
+        sid = self.model.site(PALM_FRAME_SITE).id
+        self._palm_in_wrist = (
+            self.configuration.data.site_xmat[sid].reshape(3, 3).copy(),
+            self.configuration.data.site_xpos[sid].copy(),
+        )
+        self.palm_task.set_target(
+            mink.SE3.from_rotation_and_translation(
+                mink.SO3.from_matrix(self._palm_in_wrist[0]), self._palm_in_wrist[1]
+            )
+        )
+
+    def _wrist_dofs(self) -> NDArray[np.int_]:
+        body = self.model.body(WRIST_BODY).id
+        joints = np.flatnonzero(self.model.jnt_bodyid == body)
+        return self.model.jnt_dofadr[joints]
+
+    def _neutral(self) -> NDArray[np.float64]:
+        """The relaxed hand: wrist at 0, every finger joint at the middle of its range,
+        each distal J0 then put on its coupling line (tendon length at its range centre).
+
+        Starting half-closed rather than open halves the iterations natural grasps need
+        and avoids the poorer local minima an open start falls into.
+        """
+        q = np.zeros(self.model.nq)
+        lim = self.model.jnt_limited.astype(bool)
+        adr = self.model.jnt_qposadr[lim]
+        q[adr] = self.model.jnt_range[lim].mean(axis=1)
+        c = self.coupling
+        centre = 0.5 * (c.lower + c.upper)
+        for row in range(len(c.names)):
+            a = c.qpos_matrix[row]
+            j0 = int(np.flatnonzero(a > 0)[0])  # the distal joint: positive coefficient
+            q[j0] += (centre[row] - a @ q) / a[j0]
+        q[adr] = np.clip(q[adr], *self.model.jnt_range[lim].T)
+        return q
+
+    def initial_wrist(self, keypoints: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        """Wrist pose (R, p) in the object frame that puts the Shadow palm frame on the
+        MANO palm frame of ``keypoints`` (21, 3)."""
+        r_palm, o_palm = palm_frame(keypoints)
+        r_site, o_site = self._palm_in_wrist
+        r_w = r_palm @ r_site.T
+        return r_w, o_palm - r_w @ o_site
+
+    def fit(
+        self,
+        keypoints: ArrayLike,
+        sdf: SignedDistance | None = None,
+        *,
+        grasp_id: str | None = None,
+        object_name: str | None = None,
+    ) -> ShadowFit:
+        """Fit one grasp.
+
+        Args:
+            keypoints: (21, 3) MANO keypoints in the object frame, metres.
+            sdf: Optional signed distance of the object (object frame) for the
+                penetration loss; see :func:`retarget.geometry.as_signed_distance`.
+            grasp_id: Stored in the result.
+            object_name: Stored in the result.
+
+        Returns:
+            The fit; never raises for unreachable targets.
+
+        Raises:
+            RetargetInputError: For malformed keypoints.
+        """
+        kp = check_keypoints(keypoints, batched=False)
+        cfg = self.config
+        targets = targets_from_keypoints(kp, cfg)
+        r_w, p_w = self.initial_wrist(kp)
+        self.keypoint_task.set_targets((targets - p_w) @ r_w)
+        tasks = self.tasks
+        if sdf is not None:
+            self.penetration_task.set_sdf(transformed(sdf, r_w, p_w))
+            tasks = [*tasks, self.penetration_task]
+        configuration = self.configuration
+        configuration.update(self.neutral)
+        iterations, failed = 0, False
+        for _ in range(cfg.max_iterations):
+            try:
+                v = mink.solve_ik(
+                    configuration,
+                    tasks,
+                    1.0,
+                    cfg.solver,
+                    damping=cfg.damping,
+                    limits=self.limits,
+                )
+            except mink.NoSolutionFound:
+                failed = True
+                break
+            configuration.integrate_inplace(v, 1.0)
+            iterations += 1
+            if np.max(np.abs(v)) < cfg.step_tol_rad:
+                break
+        q_local = configuration.q
+        residuals = np.linalg.norm(
+            self.keypoint_task.site_positions(configuration) - self.keypoint_task.targets, axis=1
+        )
+        penetration = self.penetration_task.depth(configuration) if sdf is not None else 0.0
+        r_l, p_l = wrist_pose(q_local)
+        qpos = q_local.copy()
+        qpos[0:6] = wrist_qpos(r_w @ r_l, r_w @ p_l + p_w)
+        unreachable = failed or bool(residuals[list(TIP_KEYPOINTS)].max() > cfg.unreachable_tip_m)
+        return ShadowFit(
+            qpos=qpos,
+            residuals=residuals,
+            max_limit_violation=limit_violation(self.model, qpos),
+            coupling_violation=float(self.coupling.violation(qpos).max()),
+            iterations=iterations,
+            unreachable=unreachable,
+            penetration=penetration,
+            id=grasp_id,
+            object=object_name,
+        )
+
+    def fit_many(
+        self,
+        keypoints: ArrayLike,
+        sdfs: Sequence[SignedDistance | None] | SignedDistance | None = None,
+        *,
+        ids: Sequence[str | None] | None = None,
+        objects: Sequence[str | None] | None = None,
+        progress: bool = False,
+    ) -> list[ShadowFit]:
+        """Fit a batch (N, 21, 3) of grasps; ``sdfs`` is one geometry or one per grasp.
+
+        Args:
+            keypoints: (N, 21, 3) MANO keypoints in their object frames, metres.
+            sdfs: None, one signed distance for all, or a sequence of N (items may be None).
+            ids: Optional N grasp ids stored in the results.
+            objects: Optional N object names stored in the results.
+            progress: Show a progress bar (tqdm) on stderr.
+        """
+        kp = check_keypoints(keypoints, batched=True)
+        n = kp.shape[0]
+        if sdfs is None or callable(sdfs):
+            per = [sdfs] * n
+        else:
+            per = list(sdfs)
+            if len(per) != n:
+                raise RetargetInputError(f"got {len(per)} object geometries for {n} grasps")
+        ids = [None] * n if ids is None else list(ids)
+        objects = [None] * n if objects is None else list(objects)
+        if len(ids) != n or len(objects) != n:
+            raise RetargetInputError(f"ids/objects must have one entry per grasp ({n})")
+        rows = range(n)
+        if progress:
+            from tqdm import tqdm
+
+            rows = tqdm(rows, desc="retarget", unit="grasp")
+        return [
+            self.fit(kp[i], per[i], grasp_id=ids[i], object_name=objects[i]) for i in rows
+        ]
+
