@@ -37,7 +37,9 @@ class RetargetConfig:
             centre), metres.
         limit_weight: Weight of the joint-limit loss (per radian beyond the margin);
             0 disables it.
-        limit_margin_rad: The limit loss starts this far inside each joint's range.
+        limit_margin_rad: The limit loss starts this far inside each joint's range
+            (default twice the Shadow model's joint-limit margin of 0.01 rad, inside
+            which the simulator's limit constraint already pushes back).
         coupling_weight: Weight of the distal coupling task (per metre of coupling
             tendon length away from 0, i.e. J0 = 1.142 J1); 0 disables it.
         hard_coupling: Also enforce the model's coupling-tendon range as a hard QP
@@ -64,7 +66,7 @@ class RetargetConfig:
     wrist_weight: float = 0.3
     palm_orientation_weight: float = 0.01
     tip_inset_m: tuple[float, float, float, float, float] = (0.010, 0.009, 0.009, 0.009, 0.008)
-    limit_weight: float = 0.05
+    limit_weight: float = 0.2
     limit_margin_rad: float = 0.02
     coupling_weight: float = 1.0
     hard_coupling: bool = True

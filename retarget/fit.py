@@ -39,6 +39,8 @@ class ShadowFit(NamedTuple):
     """The grasp's id when known."""
     object: str | None = None
     """The grasp's object when known."""
+    keypoints: NDArray[np.float64] | None = None
+    """(21, 3) the MANO keypoints that were fitted (object frame, metres)."""
 
     @property
     def tip_residuals(self) -> NDArray[np.float64]:

@@ -6,8 +6,8 @@ MANO hinge angles (intrinsic XYZ Euler: x twist, y spread, z flexion towards the
 by hand inside ``semgrasp_env.mano.constants.JOINT_RANGES``; the thumb's nine angles are
 were fitted once inside the thumb's ranges so that its tip lands where that grasp puts
 it (e.g. the pinch: on the palmar side of the index tip, 17 mm away, one pad thickness per
-finger; see ``_THUMB_DEG``). A sample blends two prototypes at a uniform random ratio, adds 3 deg of noise
-per angle, clips to the ranges, and gets a uniform random global rotation and a
+finger; see ``_THUMB_DEG``). A sample blends two prototypes at a uniform random ratio,
+adds 3 deg of noise per angle, clips to the ranges, and gets a uniform random global rotation and a
 translation in [-0.1, 0.1] m per axis. The keypoints are exact MANO FK
 (:func:`semgrasp_env.mano.keypoints`).
 
@@ -18,7 +18,7 @@ random wrist pose: the poses a real Shadow hand can take.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import mujoco
 import numpy as np
@@ -62,7 +62,7 @@ _THUMB = (13, 14, 15)
 
 def _finger_euler(name: str) -> NDArray[np.float64]:
     e = np.zeros((15, 3))
-    for mcp, (f_mcp, f_pip, f_dip, spread) in zip(_MCP, _FINGERS_DEG[name]):
+    for mcp, (f_mcp, f_pip, f_dip, spread) in zip(_MCP, _FINGERS_DEG[name], strict=True):
         j = mcp - 1
         e[j] = np.deg2rad([0.0, spread, f_mcp])
         e[j + 1] = np.deg2rad([0.0, 0.0, f_pip])
@@ -116,7 +116,7 @@ _THUMB_DEG = {
 }
 
 
-@lru_cache(maxsize=None)
+@cache
 def prototype_euler(name: str) -> NDArray[np.float64]:
     """Return the MANO hinge angles (15, 3) of a grasp prototype, inside JOINT_RANGES."""
     if name not in GRASP_PROTOTYPES:

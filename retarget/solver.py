@@ -265,6 +265,7 @@ class Retargeter:
             penetration=penetration,
             id=grasp_id,
             object=object_name,
+            keypoints=kp,
         )
 
     def fit_many(
@@ -302,7 +303,4 @@ class Retargeter:
             from tqdm import tqdm
 
             rows = tqdm(rows, desc="retarget", unit="grasp")
-        return [
-            self.fit(kp[i], per[i], grasp_id=ids[i], object_name=objects[i]) for i in rows
-        ]
-
+        return [self.fit(kp[i], per[i], grasp_id=ids[i], object_name=objects[i]) for i in rows]

@@ -40,11 +40,15 @@ class JointLimitTask(mink.Task):
         """
         if weight < 0 or margin < 0:
             raise RetargetConfigError("JointLimitTask weight and margin must be >= 0")
-        types = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+        types = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
         joints = [
-            j for j in range(model.njnt) if model.jnt_limited[j] and model.jnt_type[j] in types
+            j
+            for j in range(model.njnt)
+            if model.jnt_limited[j] and int(model.jnt_type[j]) in types
         ]
         rng = model.jnt_range[joints]
+        if not joints:
+            raise RetargetConfigError("JointLimitTask: the model has no limited hinge or slide")
         if np.any(rng[:, 1] - rng[:, 0] < 2 * margin):
             raise RetargetConfigError(
                 f"JointLimitTask margin {margin} rad is more than half of some joint's range"

@@ -120,8 +120,18 @@ class PenetrationTask(mink.Task):
         return self._jac
 
     def depth(self, configuration: mink.Configuration) -> float:
-        """Deepest penetration (without clearance) of any probe, metres."""
+        """Deepest penetration (without clearance) of any probe, metres (0 if none)."""
         if self.sdf is None:
             return 0.0
         dist, _ = self.sdf(self.probe_positions(configuration))
-        return float(np.max(self.radii - dist, initial=0.0).clip(min=0.0))
+        return max(0.0, float(np.max(self.radii - dist)))
+
+    def depth_of(self, qpos: NDArray[np.float64], sdf: SignedDistance) -> float:
+        """Deepest penetration of the hand at ``qpos`` into ``sdf`` (same frame), metres."""
+        data = mujoco.MjData(self._model)
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(self._model, data)
+        rot = data.geom_xmat[self.geom_ids].reshape(-1, 3, 3)
+        pos = data.geom_xpos[self.geom_ids] + np.einsum("pij,pj->pi", rot, self.local_points)
+        dist, _ = sdf(pos)
+        return max(0.0, float(np.max(self.radii - dist)))

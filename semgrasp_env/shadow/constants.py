@@ -116,9 +116,7 @@ NU = len(ACTUATOR_NAMES)
 
 #: (distal J0, middle J1) joint pairs coupled by the model's tendons, fingers in order
 #: index, middle, ring, little.
-COUPLED_JOINTS = tuple(
-    (f"robot0:{f}J0", f"robot0:{f}J1") for f in ("FF", "MF", "RF", "LF")
-)
+COUPLED_JOINTS = tuple((f"robot0:{f}J0", f"robot0:{f}J1") for f in ("FF", "MF", "RF", "LF"))
 #: The fixed tendons that couple them (length 0.00705 J0 - 0.00805 J1, metres).
 COUPLING_TENDONS = tuple(f"robot0:T_{f}J1c" for f in ("FF", "MF", "RF", "LF"))
 #: The range the model gives those tendons' length, metres.

@@ -197,7 +197,7 @@ def _reorder_actuators(spec: mujoco.MjSpec) -> None:
         raise AssetError(f"the Shadow hand model has unexpected actuators {extra}")
     for act in list(spec.actuators):
         spec.delete(act)
-    for i, (name, joint) in enumerate(zip(WRIST_ACTUATOR_NAMES, WRIST_JOINT_NAMES)):
+    for i, (name, joint) in enumerate(zip(WRIST_ACTUATOR_NAMES, WRIST_JOINT_NAMES, strict=True)):
         act = spec.add_actuator(name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=WRIST_SLIDE_KP if i < 3 else WRIST_HINGE_KP, dampratio=1.0)
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
@@ -230,7 +230,9 @@ def _add_sites(spec: mujoco.MjSpec) -> None:
         offset = palm_bodies.get(body)
         if offset is None:  # a knuckle body: a direct child of the palm, no rotation
             if b.parent.name != PALM_BODY or not np.allclose(b.quat, [1, 0, 0, 0]):
-                raise AssetError(f"the Shadow knuckle {body!r} is not fixed to the palm as expected")
+                raise AssetError(
+                    f"the Shadow knuckle {body!r} is not fixed to the palm as expected"
+                )
             offset = np.asarray(b.pos)
         pts[idx] = offset + pos
     rot, origin = palm_frame(pts)
@@ -246,7 +248,9 @@ def _absolute_assets(spec: mujoco.MjSpec, folder: Path) -> None:
         if mesh.file:
             path = meshdir / mesh.file
             if not path.is_file():
-                raise AssetError(f"the Shadow hand mesh {path} is missing; reinstall gymnasium-robotics")
+                raise AssetError(
+                    f"the Shadow hand mesh {path} is missing; reinstall gymnasium-robotics"
+                )
             mesh.file = str(path)
     spec.meshdir = ""
     spec.texturedir = ""

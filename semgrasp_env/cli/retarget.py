@@ -1,0 +1,80 @@
+"""``semgrasp-env retarget GRASPS --out FILE``: fit the Shadow hand to MANO grasps.
+
+Reads a grasp file (``.npz``/``.json``/``.jsonl``, validated by
+:func:`semgrasp_env.grasp_io.load_grasps`), retargets every grasp with
+:func:`retarget.to_shadow` and writes the fits to ``FILE`` (``.npz``; format in
+:mod:`retarget.fits_io`, read back with :func:`retarget.load_fits`). Prints a summary:
+fingertip residuals, unreachable grasps, limit and coupling violations, time per grasp.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "retarget",
+        help="fit the Shadow hand to MANO grasps (keypoint retargeting) and save the fits",
+        description=(
+            "Retarget each grasp of GRASPS to the Shadow hand by fitting its keypoint sites "
+            "to the MANO keypoints (mink IK with joint-limit and coupling losses), and write "
+            "the Shadow qpos, residuals and flags to FILE (.npz, read by retarget.load_fits "
+            "and the Shadow lift environment)."
+        ),
+    )
+    parser.add_argument("grasps", metavar="GRASPS", help="grasp file (.npz, .json or .jsonl)")
+    parser.add_argument("--out", required=True, metavar="FILE", help="output fits file (.npz)")
+    parser.add_argument(
+        "--max-iterations",
+        type=int,
+        default=None,
+        metavar="N",
+        help="mink iterations per grasp (default: RetargetConfig's, 8)",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    import numpy as np
+
+    import retarget
+    from semgrasp_env.cli import EXIT_OK
+    from semgrasp_env.grasp_io import load_grasps
+
+    out = Path(args.out)
+    if out.suffix.lower() != ".npz":
+        raise retarget.FitsFileError(f"--out {out}: the fits file must end in .npz")
+    grasps = load_grasps(args.grasps)
+    overrides = {} if args.max_iterations is None else {"max_iterations": args.max_iterations}
+    config = retarget.RetargetConfig(**overrides)
+    start = time.perf_counter()
+    fits = retarget.to_shadow(grasps, config=config, progress=not args.quiet)
+    seconds = time.perf_counter() - start
+    retarget.save_fits(out, fits, config=config)
+    n = len(fits)
+    print(f"retargeted {n} grasp(s) to the Shadow hand -> {out}")
+    if n:
+        tips = np.array([f.tip_residuals for f in fits]) * 1000
+        unreachable = [f.id for f in fits if f.unreachable]
+        print(
+            f"fingertip residual: median {np.median(tips):.1f} mm, "
+            f"95th percentile {np.percentile(tips, 95):.1f} mm, max {tips.max():.1f} mm"
+        )
+        print(
+            f"largest joint-limit violation {max(f.max_limit_violation for f in fits):.1e} rad, "
+            f"coupling violation {max(f.coupling_violation for f in fits):.1e} m"
+        )
+        shown = ", ".join(unreachable[:5]) + (" ..." if len(unreachable) > 5 else "")
+        print(
+            f"unreachable (a fingertip off by > {1000 * config.unreachable_tip_m:.0f} mm): "
+            f"{len(unreachable)}" + (f" ({shown})" if unreachable else "")
+        )
+        print(f"{1000 * seconds / n:.2f} ms per grasp")
+    return EXIT_OK

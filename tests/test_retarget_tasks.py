@@ -1,0 +1,181 @@
+"""The retargeter's building blocks: tasks, coupling limit, hull distances, keypoint map."""
+
+from __future__ import annotations
+
+import mink
+import mujoco
+import numpy as np
+import pytest
+
+import retarget
+from retarget.coupling import coupling_from_model
+from retarget.coupling_limit import CouplingLimit
+from retarget.errors import RetargetConfigError, RetargetInputError
+from retarget.geometry import HullSDF, transformed
+from retarget.keypoint_map import KEYPOINT_CLASSES, keypoint_weights
+from retarget.samples import natural_mano_grasps
+from retarget.tasks import CouplingTask, JointLimitTask, KeypointTask, PenetrationTask
+from semgrasp_env import shadow
+from semgrasp_env.shadow.constants import KEYPOINT_SITES, TIP_SITES
+
+
+@pytest.fixture(scope="module")
+def model():
+    return shadow.hand_model()
+
+
+def _config(model, seed=0):
+    rng = np.random.default_rng(seed)
+    q = np.zeros(model.nq)
+    lim = model.jnt_limited.astype(bool)
+    lo, hi = model.jnt_range[lim].T
+    q[model.jnt_qposadr[lim]] = rng.uniform(lo, hi)
+    q[:6] = rng.uniform(-0.5, 0.5, 6)
+    return mink.Configuration(model, q)
+
+
+def test_keypoint_task_error_and_jacobian_match_finite_differences(model):
+    cfg = _config(model)
+    task = KeypointTask(model, KEYPOINT_SITES, np.linspace(0.5, 1.5, 21))
+    targets = np.random.default_rng(1).normal(scale=0.05, size=(21, 3))
+    task.set_targets(targets)
+    e0 = task.compute_error(cfg)
+    np.testing.assert_allclose(e0.reshape(21, 3), task.site_positions(cfg) - targets)
+    jac = task.compute_jacobian(cfg).copy()
+    q0, eps = cfg.q, 1e-7
+    for dof in (0, 4, 9, 27):
+        q = q0.copy()
+        q[dof] += eps
+        cfg.update(q)
+        np.testing.assert_allclose((task.compute_error(cfg) - e0) / eps, jac[:, dof], atol=1e-5)
+    cfg.update(q0)
+    with pytest.raises(RetargetInputError, match=r"\(21, 3\)"):
+        task.set_targets(np.zeros((20, 3)))
+    with pytest.raises(RetargetConfigError, match="no site"):
+        KeypointTask(model, ["nope"], 1.0)
+
+
+def test_keypoint_task_steps_like_position_frame_tasks(model):
+    """One mink step with the KeypointTask equals one with 21 position-only FrameTasks whose
+    target orientation is the site's own (so their SE(3) error is the pure position error)."""
+    cfg = _config(model, seed=2)
+    targets = np.array([cfg.data.site(s).xpos for s in KEYPOINT_SITES])
+    targets += np.random.default_rng(3).normal(scale=0.005, size=targets.shape)
+    task = KeypointTask(model, KEYPOINT_SITES, 1.0)
+    task.set_targets(targets)
+    frames = []
+    for s, t in zip(KEYPOINT_SITES, targets, strict=True):
+        f = mink.FrameTask(s, "site", position_cost=1.0, orientation_cost=0.0)
+        rot = mink.SO3.from_matrix(cfg.data.site(s).xmat.reshape(3, 3))
+        f.set_target(mink.SE3.from_rotation_and_translation(rot, t))
+        frames.append(f)
+    post = mink.PostureTask(model, cost=1e-3)
+    post.set_target(cfg.q)
+    v1 = mink.solve_ik(cfg, [task, post], 1.0, "daqp", damping=1e-9, limits=[])
+    v2 = mink.solve_ik(cfg, [*frames, post], 1.0, "daqp", damping=1e-9, limits=[])
+    np.testing.assert_allclose(v1, v2, atol=1e-8)
+
+
+def test_joint_limit_task_is_zero_inside_and_grows_past_the_margin(model):
+    cfg = _config(model)
+    task = JointLimitTask(model, weight=1.0, margin=0.1)
+    q = cfg.q
+    q[task.qpos_adr] = 0.5 * (task.lower + task.upper)
+    cfg.update(q)
+    assert np.all(task.compute_error(cfg) == 0) and np.all(task.compute_jacobian(cfg) == 0)
+    q[task.qpos_adr[0]] = task.upper[0] + 0.05  # into the margin
+    q[task.qpos_adr[1]] = task.lower[1] - 0.3  # past the range
+    cfg.update(q)
+    err, jac = task.compute_error(cfg), task.compute_jacobian(cfg)
+    np.testing.assert_allclose(err[:2], [0.05, -0.3])
+    assert jac[0, task.dof_adr[0]] == 1 and jac[1, task.dof_adr[1]] == 1
+    assert np.count_nonzero(jac) == 2
+    with pytest.raises(RetargetConfigError, match="margin"):
+        JointLimitTask(model, weight=1.0, margin=0.3)  # THJ2 spans only 0.42 rad
+
+
+def test_coupling_task_and_limit(model):
+    coupling = coupling_from_model(model)
+    assert coupling.qpos_matrix.shape == (4, 28)
+    assert np.count_nonzero(coupling.qpos_matrix) == 8
+    cfg = _config(model, seed=4)
+    q = cfg.q
+    j0, j1 = model.joint("robot0:RFJ0").qposadr[0], model.joint("robot0:RFJ1").qposadr[0]
+    q[j1], q[j0] = 0.8, 0.0  # far off the coupling: L = -0.00644 m
+    cfg.update(q)
+    task = CouplingTask(coupling, weight=1.0)
+    assert task.compute_error(cfg)[2] == pytest.approx(-0.00805 * 0.8)
+    # The hard limit brings it into range in one step (linear, exact), whatever pulls.
+    limit = CouplingLimit(coupling)
+    pull = mink.PostureTask(model, cost=1.0)
+    pull.set_target(q)
+    v = mink.solve_ik(
+        cfg, [pull], 1.0, "daqp", damping=1e-9, limits=[mink.ConfigurationLimit(model), limit]
+    )
+    cfg.integrate_inplace(v, 1.0)
+    assert np.all(coupling.violation(cfg.q) <= 1e-9)
+    assert coupling.violation(q)[2] > 0.005
+
+
+def test_hull_sdf_of_a_box():
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    sdf = HullSDF([corners * [0.1, 0.2, 0.3]])
+    pts = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.3, 0.0, 0.0], [0.0, 0.0, -0.35]])
+    d, n = sdf(pts)
+    np.testing.assert_allclose(d, [-0.1, -0.05, 0.2, 0.05], atol=1e-12)
+    np.testing.assert_allclose(n[2], [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(n[3], [0, 0, -1], atol=1e-12)
+    # Union of two boxes is the minimum; frames transform consistently.
+    two = HullSDF([corners * 0.1, corners * 0.1 + [1.0, 0, 0]])
+    assert two(np.array([[1.0, 0, 0]]))[0][0] == pytest.approx(-0.1)
+    rot = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    t = np.array([0.5, 0.0, 0.0])
+    local = np.array([[0.1, 0.2, 0.05]])
+    for s in (sdf, lambda p: sdf(p)):
+        dl, nl = transformed(s, rot, t)(local)
+        dw, nw = sdf(local @ rot.T + t)
+        np.testing.assert_allclose(dl, dw, atol=1e-12)
+        np.testing.assert_allclose(nl @ rot.T, nw, atol=1e-12)
+    with pytest.raises(RetargetInputError, match="flat or degenerate"):
+        HullSDF([np.c_[corners[:, :2], np.zeros(8)]])
+    with pytest.raises(RetargetInputError, match="geometry must be"):
+        retarget.as_signed_distance(42)
+
+
+def test_penetration_probes_cover_the_hand(model):
+    task = PenetrationTask(model, weight=1.0)
+    assert task.k >= 40  # 3 per capsule (16) plus the palm and metacarpal boxes
+    assert np.all(task.radii >= 0.007)
+    cfg = _config(model)
+    assert np.all(task.compute_error(cfg) == 0)  # no object: inert
+
+
+def test_keypoint_map_and_tip_offsets():
+    cfg = retarget.RetargetConfig()
+    assert [p.site for p in retarget.KEYPOINT_MAP] == list(KEYPOINT_SITES)
+    assert [retarget.KEYPOINT_MAP[i].site for i in (4, 8, 12, 16, 20)] == list(TIP_SITES)
+    w = keypoint_weights(cfg)
+    assert w[4] == cfg.tip_weight and w[0] == cfg.wrist_weight
+    assert KEYPOINT_CLASSES.count("tip") == 5
+    rng = np.random.default_rng(0)
+    kp = rng.normal(scale=0.05, size=(7, 21, 3))
+    t = retarget.targets_from_keypoints(kp, cfg)
+    # Tips move back along the distal bone by the inset; nothing else moves.
+    moved = np.linalg.norm(t - kp, axis=-1)
+    np.testing.assert_allclose(moved[:, [4, 8, 12, 16, 20]], np.tile(cfg.tip_inset_m, (7, 1)))
+    assert np.all(np.delete(moved, [4, 8, 12, 16, 20], axis=1) == 0)
+    np.testing.assert_allclose(retarget.keypoints_from_targets(t, cfg), kp, atol=1e-12)
+
+
+def test_wrist_init_puts_the_palm_frames_together(model):
+    solver = retarget.retargeter()
+    kp, _, _ = natural_mano_grasps(2, seed=9)
+    r_w, p_w = solver.initial_wrist(kp[1])
+    q = solver.neutral.copy()
+    q[:6] = shadow.wrist_qpos(r_w, p_w)
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    r_palm, o_palm = shadow.palm_frame(kp[1])
+    np.testing.assert_allclose(data.site("palm_frame").xmat.reshape(3, 3), r_palm, atol=1e-9)
+    np.testing.assert_allclose(data.site("palm_frame").xpos, o_palm, atol=1e-12)
