@@ -194,6 +194,10 @@ class Retargeter:
         r_w = r_palm @ r_site.T
         return r_w, o_palm - r_w @ o_site
 
+    def set_targets(self, targets: NDArray[np.float64]) -> None:
+        """Set the 21 site targets (21, 3) in the solve frame (the initial wrist frame)."""
+        self.keypoint_task.set_targets(targets)
+
     def fit(
         self,
         keypoints: ArrayLike,
@@ -221,7 +225,7 @@ class Retargeter:
         cfg = self.config
         targets = targets_from_keypoints(kp, cfg)
         r_w, p_w = self.initial_wrist(kp)
-        self.keypoint_task.set_targets((targets - p_w) @ r_w)
+        self.set_targets((targets - p_w) @ r_w)
         tasks = self.tasks
         if sdf is not None:
             self.penetration_task.set_sdf(transformed(sdf, r_w, p_w))
