@@ -51,7 +51,6 @@ from retarget.samples import (  # noqa: E402
     random_shadow_poses,
     shadow_keypoints,
 )
-from semgrasp_env.shadow.constants import KEYPOINT_SITES  # noqa: E402
 
 
 class PlainMinkIK(Retargeter):
@@ -63,7 +62,7 @@ class PlainMinkIK(Retargeter):
         )
         self.frames = [
             mink.FrameTask(site, "site", position_cost=w, orientation_cost=0.0)
-            for site, w in zip(KEYPOINT_SITES, keypoint_weights(config), strict=True)
+            for site, w in zip(config.keypoint_sites, keypoint_weights(config), strict=True)
         ]
         self.tasks = [*self.frames, self.palm_task, self.posture_task]
         self.limits = [mink.ConfigurationLimit(self.model)]

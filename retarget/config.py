@@ -7,6 +7,7 @@ from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
 from retarget.errors import RetargetConfigError
+from semgrasp_env.shadow.constants import KEYPOINT_SITES
 
 if TYPE_CHECKING:
     from retarget.solver import Retargeter
@@ -25,6 +26,9 @@ class RetargetConfig:
     palm rotation against 1 cm of fingertip error).
 
     Attributes:
+        keypoint_sites: The keypoint map: the Shadow site pulled onto each of the 21 MANO
+            keypoints, in keypoint order (default ``semgrasp_env.shadow.KEYPOINT_SITES``;
+            see :mod:`retarget.keypoint_map`). Sites must exist in the hand model.
         tip_weight: Weight of the five fingertip pads (per metre).
         distal_weight: Weight of the DIP joints and the thumb IP (per metre).
         middle_weight: Weight of the PIP joints and the thumb MCP (per metre).
@@ -59,6 +63,7 @@ class RetargetConfig:
         solver: qpsolvers backend used by mink.
     """
 
+    keypoint_sites: tuple[str, ...] = KEYPOINT_SITES
     tip_weight: float = 1.0
     distal_weight: float = 0.2
     middle_weight: float = 0.2
@@ -97,6 +102,16 @@ class RetargetConfig:
                 if not isinstance(value, str) or not value:
                     raise RetargetConfigError(
                         f"RetargetConfig.solver must name a qpsolvers backend, got {value!r}"
+                    )
+            elif f.name == "keypoint_sites":
+                if (
+                    not isinstance(value, tuple)
+                    or len(value) != 21
+                    or not all(isinstance(v, str) and v for v in value)
+                ):
+                    raise RetargetConfigError(
+                        "RetargetConfig.keypoint_sites must be a tuple of 21 site names (one "
+                        f"per MANO keypoint, DESIGN.md order), got {value!r:.80}"
                     )
             elif f.name == "tip_inset_m":
                 if (

@@ -30,7 +30,6 @@ from retarget.coupling import coupling_from_model
 from retarget.keypoint_map import keypoints_from_targets
 from semgrasp_env.mano.constants import JOINT_RANGES
 from semgrasp_env.mano.kinematics import euler_to_rotvec, keypoints
-from semgrasp_env.shadow.constants import KEYPOINT_SITES
 
 __all__ = [
     "GRASP_PROTOTYPES",
@@ -194,13 +193,14 @@ def random_shadow_poses(model: mujoco.MjModel, n: int, seed: int = 0) -> NDArray
 def shadow_keypoints(
     model: mujoco.MjModel, qpos: NDArray[np.float64], config: RetargetConfig
 ) -> NDArray[np.float64]:
-    """The MANO-like keypoints (..., 21, 3) of Shadow configurations (..., 28): the
-    keypoint sites' positions with the tips moved out by ``tip_inset_m``, so that
-    retargeting them can reproduce the pose exactly."""
+    """The MANO-like keypoints (..., 21, 3) of Shadow configurations (..., 28).
+
+    The positions of ``config.keypoint_sites`` with the tips moved out by ``tip_inset_m``,
+    so that retargeting them can reproduce the pose exactly."""
     q = np.asarray(qpos, dtype=float)
     flat = q.reshape(-1, model.nq)
     data = mujoco.MjData(model)
-    ids = [model.site(s).id for s in KEYPOINT_SITES]
+    ids = [model.site(s).id for s in config.keypoint_sites]
     out = np.empty((flat.shape[0], 21, 3))
     for i, row in enumerate(flat):
         data.qpos[:] = row

@@ -40,7 +40,7 @@ from retarget.geometry import SignedDistance, transformed
 from retarget.keypoint_map import keypoint_weights, targets_from_keypoints
 from retarget.tasks import CouplingTask, JointLimitTask, KeypointTask, PenetrationTask
 from semgrasp_env.mano.constants import TIP_KEYPOINTS
-from semgrasp_env.shadow.constants import KEYPOINT_SITES, NQ, PALM_FRAME_SITE, WRIST_BODY
+from semgrasp_env.shadow.constants import NQ, PALM_FRAME_SITE, WRIST_BODY
 from semgrasp_env.shadow.frames import palm_frame, wrist_pose, wrist_qpos
 
 __all__ = ["Retargeter", "check_keypoints", "limit_violation"]
@@ -119,7 +119,7 @@ class Retargeter:
         self.coupling = coupling_from_model(self.model)
         self.keypoint_task = KeypointTask(
             self.model,
-            KEYPOINT_SITES,
+            config.keypoint_sites,
             keypoint_weights(config),
             lm_damping=config.keypoint_lm_damping,
         )

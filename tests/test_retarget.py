@@ -145,6 +145,12 @@ def test_config_is_validated_and_never_mutated():
         RetargetConfig(tip_inset_m=(0.01, 0.01))
     with pytest.raises(RetargetConfigError, match="finite"):
         RetargetConfig(limit_weight=float("nan"))
+    with pytest.raises(RetargetConfigError, match="21 site names"):
+        RetargetConfig(keypoint_sites=("kp_wrist",))
+    sites = list(RetargetConfig().keypoint_sites)
+    sites[3] = "no_such_site"
+    with pytest.raises(RetargetConfigError, match="no site 'no_such_site'"):
+        RetargetConfig(keypoint_sites=tuple(sites)).build()
     cfg = RetargetConfig()
     before = dict(cfg.__dict__)
     cfg.build()

@@ -181,6 +181,15 @@ def test_spec_attaches_into_a_scene_with_prefix_and_frame(model):
     np.testing.assert_allclose(d.site("shadow/kp_wrist").xpos, [0.0, 0.0, 0.3], atol=1e-12)
 
 
+def test_hand_spec_returns_independent_copies():
+    a, b = shadow.hand_spec(), shadow.hand_spec()
+    a.body(C.WRIST_BODY).pos = [1.0, 2.0, 3.0]
+    a.delete(a.site(C.TIP_SITES[0]))
+    m = b.compile()
+    np.testing.assert_array_equal(m.body(C.WRIST_BODY).pos, [0.0, 0.0, 0.0])
+    assert m.site(C.TIP_SITES[0]).id >= 0
+
+
 def test_missing_package_or_layout_gives_asset_error(monkeypatch, tmp_path):
     real = importlib.util.find_spec
 

@@ -42,9 +42,7 @@ class JointLimitTask(mink.Task):
             raise RetargetConfigError("JointLimitTask weight and margin must be >= 0")
         types = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
         joints = [
-            j
-            for j in range(model.njnt)
-            if model.jnt_limited[j] and int(model.jnt_type[j]) in types
+            j for j in range(model.njnt) if model.jnt_limited[j] and int(model.jnt_type[j]) in types
         ]
         rng = model.jnt_range[joints]
         if not joints:

@@ -23,6 +23,7 @@ The scene's ``<option>`` applies; the hand's are not carried by ``attach``.
 from __future__ import annotations
 
 import importlib.util
+from functools import lru_cache
 from pathlib import Path
 
 import mujoco
@@ -276,7 +277,12 @@ def hand_spec() -> mujoco.MjSpec:
     Raises:
         AssetError: If the model cannot be found or its layout is not the expected one.
     """
-    folder = model_dir()
+    return _template(model_dir()).copy()
+
+
+@lru_cache(maxsize=2)
+def _template(folder: Path) -> mujoco.MjSpec:
+    """Build the hand once per model folder; :func:`hand_spec` hands out copies."""
     spec = _load(folder)
     spec.compiler.degree = False
     spec.modelname = "shadow_hand"
