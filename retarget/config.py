@@ -49,7 +49,7 @@ class RetargetConfig:
         hard_coupling: Also enforce the model's coupling-tendon range as a hard QP
             constraint (exact: the tendon length is linear in the joints).
         posture_weight: Weight of the posture regulariser pulling the finger joints to
-            the open hand (per radian).
+            the relaxed hand, each at the middle of its range (per radian).
         penetration_weight: Weight of the penetration loss when an object is given (per
             metre of depth).
         penetration_clearance_m: Extra clearance the penetration loss keeps, metres.

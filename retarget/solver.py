@@ -6,9 +6,11 @@ Per grasp (see :meth:`Retargeter.fit`):
    (:mod:`retarget.keypoint_map`).
 2. Wrist initialisation: the Shadow palm frame is put on the MANO palm frame
    (:func:`semgrasp_env.shadow.palm_frame`, built from the wrist and the index, middle
-   and ring knuckles on both hands), fingers start open (the neutral posture). The solve
-   runs in that initial wrist frame, so the wrist's Euler hinges start at 0, far from
-   their gimbal lock, and the targets are expressed there.
+   and ring knuckles on both hands); the fingers start half-closed (the neutral posture:
+   each finger joint at mid-range, which halves the iterations natural grasps need
+   against an open start). The solve runs in that initial wrist frame, so the wrist's
+   Euler hinges start at 0, far from their gimbal lock, and the targets are expressed
+   there.
 3. Iterations of :func:`mink.solve_ik` (one QP each, dt = 1, i.e. Gauss-Newton steps)
    over the tasks: keypoints (:class:`retarget.tasks.KeypointTask`), palm orientation
    (:class:`mink.FrameTask`), joint-limit loss (:class:`retarget.tasks.JointLimitTask`),
@@ -97,7 +99,8 @@ class Retargeter:
         configuration: The mink configuration the iterations run on.
         tasks: The mink tasks without the penetration task.
         limits: The mink limits.
-        neutral: The starting configuration in the solve frame (wrist at 0, open hand).
+        neutral: The starting configuration in the solve frame (wrist at 0,
+            finger joints at mid-range, J0 on its coupling line); also the posture target.
     """
 
     def __init__(self, config: RetargetConfig, model: mujoco.MjModel | None = None) -> None:
