@@ -51,6 +51,15 @@ def test_layout_matches_the_constants(model):
     assert model.body(C.WRIST_BODY).mass[0] == pytest.approx(0.1)
 
 
+def test_collision_convention(model):
+    """Hand geoms: contype 1, conaffinity 0 (collision shapes) or 0/0 (visuals)."""
+    colliding = [g for g in range(model.ngeom) if model.geom_contype[g]]
+    assert len(colliding) == 19
+    assert all(model.geom_conaffinity[g] == 0 for g in range(model.ngeom))
+    assert all(model.geom(g).name.startswith("robot0:C_") for g in colliding)
+    assert model.npair == 19  # the model's explicit thumb/finger pairs are kept
+
+
 def test_finger_actuators_keep_the_models_gains_and_ranges(model):
     i = model.actuator("robot0:A_FFJ1").id
     assert model.actuator_gainprm[i, 0] == 1.0

@@ -6,7 +6,8 @@ notice) and loaded with :class:`mujoco.MjSpec`, never copied into this repositor
 build removes the forearm and the Shadow's two wrist joints, mounts the palm on a
 floating wrist (3 slides + 3 hinges with position actuators), turns on gravity
 compensation for every hand body, keeps the model's tendon coupling of the distal joints,
-its finger actuators and contact pairs, and adds the keypoint and fingertip pad sites of
+its finger actuators and its 19 explicit contact pairs (thumb and finger self-collisions),
+makes its visual geoms non-colliding, and adds the keypoint and fingertip pad sites of
 :mod:`semgrasp_env.shadow.constants`.
 
 Attaching to a scene (mesh paths are absolute, so the hand attaches from anywhere)::
@@ -295,6 +296,13 @@ def _template(folder: Path) -> mujoco.MjSpec:
     _neutral_sizes(spec)
     for body in [mount, *mount.find_all(mujoco.mjtObj.mjOBJ_BODY)]:
         body.gravcomp = 1.0
+    # Two 1 mm visual marker boxes (V_thbase, V_thhub) default to conaffinity 1; make every
+    # visual geom non-colliding, so the hand follows the project convention (contype 1,
+    # conaffinity 0 on its collision geoms; objects and table need conaffinity 1).
+    for geom in spec.geoms:
+        if geom.name.startswith("robot0:V_"):
+            geom.contype = 0
+            geom.conaffinity = 0
     return spec
 
 
