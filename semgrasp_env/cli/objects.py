@@ -32,12 +32,20 @@ def register(subparsers) -> None:
     )
     add.add_argument("mesh", metavar="MESH", help="mesh file")
     add.add_argument("--name", required=True, help="name to register (e.g. my_mug)")
-    add.add_argument("--scale", type=float, default=1.0,
-                     help="file units -> metres (0.001 for millimetres; default 1)")
+    add.add_argument(
+        "--scale",
+        type=float,
+        default=1.0,
+        help="file units -> metres (0.001 for millimetres; default 1)",
+    )
     add.add_argument("--mass", type=float, default=None, help="mass in kg (default 0.3)")
     add.add_argument("--category", default="object", help="category label (default: object)")
-    add.add_argument("--threshold", type=float, default=None,
-                     help="CoACD concavity threshold (default: the package default)")
+    add.add_argument(
+        "--threshold",
+        type=float,
+        default=None,
+        help="CoACD concavity threshold (default: the package default)",
+    )
     add.add_argument("--force", action="store_true", help="replace an object of that name")
     add.set_defaults(run=_add)  # fmt: skip
 

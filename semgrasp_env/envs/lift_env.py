@@ -219,7 +219,7 @@ class LiftEnv(gym.Env, EzPickle):
         d.qpos[scene.hand_qpos] = ref.qpos
         d.qpos[scene.object_qpos + 3 : scene.object_qpos + 7] = _quat(R)
         mujoco.mj_kinematics(m, d)
-        verts = np.asarray(self._asset(grasp.object).mesh.vertices)
+        verts = np.concatenate([h.vertices for h in self._asset(grasp.object).hulls])
         lowest = min(float((verts @ R[2]).min()), lowest_geom_z(m, d, scene.hand_geoms))
         t = np.array([0.0, 0.0, CLEARANCE_M - lowest])
         qpos = ref.qpos.copy()

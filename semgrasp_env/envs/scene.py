@@ -1,6 +1,7 @@
 """The lift scene: a table, one object held by a weld until release, and one hand.
 
-Bodies: ``table`` (mocap; its top at z = 0, it drops away in the D-Grasp protocol),
+Bodies: ``table`` (mocap, :func:`semgrasp_env.scene.add_table`; its top at z = 0, it drops
+away in the D-Grasp protocol),
 ``object_holder`` (mocap) welded to the free body ``object`` until the release, and the
 hand attached under the prefix of its :class:`~semgrasp_env.envs.hands.LiftHand`. A camera
 ``grasp`` tracks the object. Collision convention: table and object hulls contype=1,
@@ -17,11 +18,9 @@ import numpy as np
 from semgrasp_env import objects
 from semgrasp_env.envs.hands import LiftHand
 from semgrasp_env.envs.physics import PhysicsConfig
+from semgrasp_env.scene import add_table
 
-__all__ = ["TABLE_HALF_SIZE", "LiftScene", "build_scene"]
-
-#: Half extents of the table box (m); its top is at z = 0.
-TABLE_HALF_SIZE = (0.35, 0.35, 0.02)
+__all__ = ["LiftScene", "build_scene"]
 
 
 @dataclass
@@ -85,17 +84,7 @@ def build_scene(
         type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
     )
 
-    table = world.add_body(name="table", mocap=True)
-    table.add_geom(
-        name="table",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=list(TABLE_HALF_SIZE),
-        pos=[0.0, 0.0, -TABLE_HALF_SIZE[2]],
-        contype=1,
-        conaffinity=1,
-        friction=[physics.table_friction, 0.005, 0.0001],
-        rgba=[0.55, 0.45, 0.35, 1.0],
-    )
+    add_table(spec, top_z=0.0, friction=(physics.table_friction, 0.005, 0.0001), mocap=True)
     world.add_body(name="object_holder", mocap=True)
     objects.add_to_spec(spec, asset, name="object")
     weld = spec.add_equality(
@@ -111,7 +100,7 @@ def build_scene(
     spec.attach(hand.spec(), prefix=hand.prefix, frame=world.add_frame())
     world.add_camera(
         name="grasp",
-        pos=[0.45, -0.45, 0.35],
+        pos=[0.28, -0.28, 0.22],
         mode=mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODY,
         targetbody="object",
     )
@@ -148,7 +137,7 @@ def build_scene(
         object_qvel=int(model.jnt_dofadr[obj_joint]),
         object_geoms=object_geoms,
         hand_geoms=hand_geoms,
-        table_geom=model.geom("table").id,
+        table_geom=model.geom("table_top").id,
         weld=model.equality("object_hold").id,
         holder_mocap=int(model.body_mocapid[model.body("object_holder").id]),
         table_mocap=int(model.body_mocapid[model.body("table").id]),

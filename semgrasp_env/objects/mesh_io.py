@@ -297,9 +297,7 @@ def _close_holes(
         centre = vertices[loop].mean(axis=0)
         new_vertices.append(centre[None])
         ring = np.asarray(loop)
-        new_faces.append(
-            np.column_stack([np.full(len(ring), next_index), np.roll(ring, -1), ring])
-        )
+        new_faces.append(np.column_stack([np.full(len(ring), next_index), np.roll(ring, -1), ring]))
         next_index += 1
     closed = trimesh.Trimesh(np.vstack(new_vertices), np.vstack(new_faces), process=True)
     trimesh.repair.fix_normals(closed)

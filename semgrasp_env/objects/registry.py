@@ -181,9 +181,7 @@ def _friction(value) -> tuple[float, float, float]:
     return triple  # type: ignore[return-value]
 
 
-def _stored_hulls(
-    folder: Path, meta: dict, mesh, config: DecompositionConfig
-) -> HullSet | None:
+def _stored_hulls(folder: Path, meta: dict, mesh, config: DecompositionConfig) -> HullSet | None:
     """The object's own hulls.npz when it matches the mesh and parameters, else None."""
     entry = meta.get("hulls") or {}
     path = folder / entry.get("file", "hulls.npz")
