@@ -20,8 +20,10 @@ from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.mano.constants import JOINT_NAMES, KEYPOINT_SITES, NQ
 from semgrasp_env.mano.model import ManoHandConfig, hand_spec
 from semgrasp_env.mano.pose import qpos as mano_qpos
+from semgrasp_env.objects import ObjectAsset
+from semgrasp_env.shadow import constants as shadow_c
 
-__all__ = ["HandReference", "LiftHand", "ManoLiftHand"]
+__all__ = ["HandReference", "LiftHand", "ManoLiftHand", "ShadowLiftHand"]
 
 
 class HandReference(NamedTuple):
@@ -29,13 +31,11 @@ class HandReference(NamedTuple):
 
     Attributes:
         qpos: Hand qpos at the reference (nq,), world frame.
-        keypoints_object: Goal keypoints in the object frame (K, 3), metres.
-        residual_m: Largest keypoint error of ``qpos`` against the grasp (joint limits,
-            retargeting), metres.
+        residual_m: Largest keypoint error of ``qpos`` against the grasp's MANO keypoints
+            (joint-range clipping, retargeting), metres.
     """
 
     qpos: NDArray[np.float64]
-    keypoints_object: NDArray[np.float64]
     residual_m: float
 
 
@@ -61,8 +61,12 @@ class LiftHand(abc.ABC):
         """Return a new MjSpec of the hand alone."""
 
     @abc.abstractmethod
-    def reference(self, grasp: ReferenceGrasp, R: NDArray, t: NDArray) -> HandReference:
-        """Place the hand at ``grasp`` after the object frame moved by x -> R x + t."""
+    def reference(
+        self, grasp: ReferenceGrasp, R: NDArray, t: NDArray, asset: ObjectAsset
+    ) -> HandReference:
+        """Place the hand at ``grasp`` after the object frame moved by x -> R x + t.
+
+        ``asset`` is the grasped object (hands that fit their pose may avoid it)."""
 
     @abc.abstractmethod
     def open_qpos(self, reference_qpos: NDArray) -> NDArray[np.float64]:
@@ -108,14 +112,16 @@ class ManoLiftHand(LiftHand):
     def spec(self) -> mujoco.MjSpec:
         return hand_spec(self.config)
 
-    def reference(self, grasp: ReferenceGrasp, R: NDArray, t: NDArray) -> HandReference:
+    def reference(
+        self, grasp: ReferenceGrasp, R: NDArray, t: NDArray, asset: ObjectAsset
+    ) -> HandReference:
         if grasp.form != "mano":
             raise ValueError(
                 f"grasp {grasp.id!r} has only keypoints; the MANO hand needs MANO parameters"
             )
         go, transl = transform_mano(grasp.global_orient, grasp.transl, R, t)
         fit = mano_qpos(go, transl, grasp.hand_pose, return_residual=True)
-        return HandReference(fit.qpos, grasp.keypoints(), float(fit.residual_m))
+        return HandReference(fit.qpos, float(fit.residual_m))
 
     def open_qpos(self, reference_qpos: NDArray) -> NDArray[np.float64]:
         q = np.zeros(NQ)
@@ -127,3 +133,87 @@ class ManoLiftHand(LiftHand):
 
     def ctrl(self, qpos_target: NDArray) -> NDArray[np.float64]:
         return qpos_target
+
+
+class ShadowLiftHand(LiftHand):
+    """The Shadow hand of :mod:`semgrasp_env.shadow`, set from MANO grasps by the retargeter.
+
+    Each grasp is retargeted once (:func:`retarget.to_shadow`, with the object's hulls for
+    the penetration loss) and cached by the environment, unless precomputed ``fits``
+    (:func:`retarget.load_fits`) give the grasp's id.
+
+    Args:
+        fits: Precomputed fits by grasp id (optional).
+        wrist_scale_m: Residual wrist translation of a unit action (m).
+        wrist_rot_scale: Residual wrist rotation of a unit action (rad).
+        finger_scale: Residual finger target of a unit action (rad).
+    """
+
+    name = "shadow"
+    keypoint_sites = shadow_c.KEYPOINT_SITES
+    link_bodies = (
+        "robot0:palm",
+        "robot0:ffproximal", "robot0:ffmiddle", "robot0:ffdistal",
+        "robot0:mfproximal", "robot0:mfmiddle", "robot0:mfdistal",
+        "robot0:rfproximal", "robot0:rfmiddle", "robot0:rfdistal",
+        "robot0:lfmetacarpal", "robot0:lfproximal", "robot0:lfmiddle", "robot0:lfdistal",
+        "robot0:thproximal", "robot0:thmiddle", "robot0:thdistal",
+    )  # fmt: skip
+    wrist_body = shadow_c.WRIST_BODY
+
+    def __init__(
+        self,
+        fits: dict | None = None,
+        *,
+        wrist_scale_m: float = 0.02,
+        wrist_rot_scale: float = 0.1,
+        finger_scale: float = 0.25,
+    ) -> None:
+        self.fits = dict(fits or {})
+        self._scale = np.concatenate(
+            [np.full(3, wrist_scale_m), np.full(3, wrist_rot_scale),
+             np.full(shadow_c.NU - 6, finger_scale)]
+        )  # fmt: skip
+        joints = list(shadow_c.JOINT_NAMES)
+        finger = [joints.index(a.replace("A_", "")) for a in shadow_c.FINGER_ACTUATOR_NAMES]
+        self._ctrl_index = np.array([0, 1, 2, 3, 4, 5, *finger])
+        self._lo, self._hi = None, None
+
+    def spec(self) -> mujoco.MjSpec:
+        from semgrasp_env.shadow import hand_spec as shadow_spec
+
+        return shadow_spec()
+
+    def _limits(self) -> tuple[NDArray, NDArray]:
+        if self._lo is None:
+            from semgrasp_env.shadow import hand_model as shadow_model
+
+            m = shadow_model()
+            self._lo, self._hi = m.jnt_range[:, 0].copy(), m.jnt_range[:, 1].copy()
+        return self._lo, self._hi
+
+    def reference(
+        self, grasp: ReferenceGrasp, R: NDArray, t: NDArray, asset: ObjectAsset
+    ) -> HandReference:
+        import retarget
+        from semgrasp_env.shadow import qpos_in_world
+
+        fit = self.fits.get(grasp.id)
+        if fit is None:
+            hulls = [np.asarray(h.vertices) for h in asset.hulls]
+            (fit,) = retarget.to_shadow([grasp], object=hulls)
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, np.asarray(R, dtype=float).ravel())
+        return HandReference(qpos_in_world(fit.qpos, t, quat), float(np.max(fit.residuals)))
+
+    def open_qpos(self, reference_qpos: NDArray) -> NDArray[np.float64]:
+        lo, hi = self._limits()
+        q = np.clip(np.zeros(shadow_c.NQ), lo, hi)
+        q[:6] = reference_qpos[:6]
+        return q
+
+    def action_scale(self) -> NDArray[np.float64]:
+        return self._scale.copy()
+
+    def ctrl(self, qpos_target: NDArray) -> NDArray[np.float64]:
+        return qpos_target[self._ctrl_index]

@@ -214,7 +214,7 @@ class LiftEnv(gym.Env, EzPickle):
         scene = self._scene_for(grasp.object)
         m, d = scene.model, scene.data
         R = palm_down_rotation(palm_normal(grasp.keypoints()))
-        ref = self.hand.reference(grasp, R, np.zeros(3))
+        ref = self.hand.reference(grasp, R, np.zeros(3), self._asset(grasp.object))
         mujoco.mj_resetData(m, d)
         d.qpos[scene.hand_qpos] = ref.qpos
         d.qpos[scene.object_qpos + 3 : scene.object_qpos + 7] = _quat(R)
@@ -224,12 +224,14 @@ class LiftEnv(gym.Env, EzPickle):
         t = np.array([0.0, 0.0, CLEARANCE_M - lowest])
         qpos = ref.qpos.copy()
         qpos[:3] += t
-        ref = HandReference(qpos, ref.keypoints_object, ref.residual_m)
+        ref = HandReference(qpos, ref.residual_m)
         # Reference contacts: hand links within CONTACT_DISTANCE_M of the object.
         d.qpos[scene.hand_qpos] = qpos
         d.qpos[scene.object_qpos : scene.object_qpos + 3] = t
         mujoco.mj_kinematics(m, d)
         wrist_rot = d.xmat[scene.wrist_body].reshape(3, 3).copy()
+        # Goal keypoints: the hand's keypoint sites at the reference, in the object frame.
+        goal = (d.site_xpos[scene.keypoint_sites] - t) @ R
         near = np.zeros(len(self.hand.link_bodies))
         fromto = np.zeros(6)
         for g in np.flatnonzero(scene.link_of_geom >= 0):
@@ -238,7 +240,7 @@ class LiftEnv(gym.Env, EzPickle):
                 if dist < CONTACT_DISTANCE_M:
                     near[scene.link_of_geom[g]] = 1.0
                     break
-        placed = (R, t, ref, near, wrist_rot)
+        placed = (R, t, ref, near, wrist_rot, goal)
         self._references[index] = placed
         return placed
 
@@ -260,7 +262,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._scene = self._scene_for(grasp.object)
         if self._scene is not previous:
             self._close_renderer()
-        R, t, ref, near, self._wrist_rot_ref = self._place(index)
+        R, t, ref, near, self._wrist_rot_ref, self._goal_object = self._place(index)
         scene, m, d = self._scene, self._scene.model, self._scene.data
         self._R_obj0, self._t_obj0 = R, t
         self._ref = ref
@@ -414,7 +416,7 @@ class LiftEnv(gym.Env, EzPickle):
         p_w, R_w = self._wrist()
         body = scene.object_body
         p_o, R_o = d.xpos[body], d.xmat[body].reshape(3, 3)
-        goal = self._ref.keypoints_object @ R_o.T + p_o
+        goal = self._goal_object @ R_o.T + p_o
         kp = d.site_xpos[scene.keypoint_sites]
         target = self._target
         rot_err = _rotvec(R_w.T @ self._wrist_rot_ref)

@@ -97,7 +97,9 @@ def build_scene(
     # anchor (3), relative pose (pos 3, quat 4), torque scale, unused: object frame = holder.
     weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
     weld.solref = list(physics.weld_solref)
-    spec.attach(hand.spec(), prefix=hand.prefix, frame=world.add_frame())
+    hand_spec = hand.spec()
+    physics.apply(hand_spec)  # attached specs keep no options; matching them avoids conflicts
+    spec.attach(hand_spec, prefix=hand.prefix, frame=world.add_frame())
     world.add_camera(
         name="grasp",
         pos=[0.28, -0.28, 0.22],

@@ -1,0 +1,39 @@
+"""``SemGrasp/ShadowLift-v0``: the lift test with the Shadow hand, retargeted from MANO."""
+
+from __future__ import annotations
+
+import os
+
+from semgrasp_env.envs.hands import LiftHand, ShadowLiftHand
+from semgrasp_env.envs.lift_env import LiftEnv
+
+__all__ = ["ShadowLiftEnv"]
+
+
+class ShadowLiftEnv(LiftEnv):
+    """Lift a reference grasp with the Shadow hand on a floating wrist (24 actuators).
+
+    Each MANO grasp is retargeted to the Shadow hand by keypoint fitting
+    (:func:`retarget.to_shadow`, joint-limit loss, coupling, penetration loss against the
+    object's hulls) once per grasp and cached; or pass the fits written by
+    ``semgrasp-env retarget GRASPS --out FITS`` as ``fits``.
+
+    Args:
+        grasps: As for :class:`~semgrasp_env.envs.lift_env.LiftEnv`.
+        fits: Path of a fits file (:func:`retarget.load_fits`) whose ids match the grasps';
+            grasps without a fit are retargeted on the fly.
+        **kwargs: The other arguments of :class:`~semgrasp_env.envs.lift_env.LiftEnv`.
+    """
+
+    def __init__(self, grasps=None, *, fits: str | os.PathLike | None = None, **kwargs) -> None:
+        self._fits_path = fits
+        super().__init__(grasps, **kwargs)
+        self._ezpickle_kwargs["fits"] = fits
+
+    def _make_hand(self) -> LiftHand:
+        fits = {}
+        if self._fits_path is not None:
+            import retarget
+
+            fits = {f.id: f for f in retarget.load_fits(self._fits_path)}
+        return ShadowLiftHand(fits)

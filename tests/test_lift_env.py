@@ -1,0 +1,161 @@
+"""The lift environments: Gymnasium/SB3 API conformance, rewards, determinism, pickling."""
+
+from __future__ import annotations
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from conftest import REPO
+from gymnasium.utils.env_checker import check_env
+
+import semgrasp_env  # noqa: F401  (registers the ids)
+from semgrasp_env import load_grasps
+from semgrasp_env.controllers import ScriptedGrasp
+from semgrasp_env.errors import SemGraspError
+
+GRASPS = REPO / "tests" / "data" / "can_power.json"
+IDS = ["SemGrasp/MANOLift-v0", "SemGrasp/ShadowLift-v0"]
+
+
+@pytest.fixture(scope="module", params=IDS)
+def env(request):
+    env = gym.make(request.param, grasps=str(GRASPS))
+    yield env
+    env.close()
+
+
+def rollout(env, seed, actions):
+    obs, _ = env.reset(seed=seed)
+    trajectory = [obs]
+    for a in actions:
+        obs, reward, terminated, truncated, _ = env.step(a)
+        trajectory.append(np.append(obs, reward))
+        if terminated or truncated:
+            break
+    return np.concatenate(trajectory)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_gymnasium_and_sb3_check_env(env_id):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(env_id, grasps=str(GRASPS))
+    check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(env.unwrapped, warn=True)
+    env.close()
+
+
+def test_spaces_model_and_registration(env):
+    u = env.unwrapped
+    assert env.spec.max_episode_steps >= u.max_steps
+    assert u.model.nu == env.action_space.shape[0]
+    assert env.observation_space.shape == (u.layout.size,)
+    assert u.frame_skip == 10 and u.dt == pytest.approx(0.02)
+    obs, info = env.reset(seed=0)
+    assert info["object"] == "can" and info["grasp_id"] == "can_power"
+    assert env.observation_space.contains(obs)
+
+
+def test_reward_is_the_sum_of_its_terms_and_info_is_complete(env):
+    rng = np.random.default_rng(0)
+    env.reset(seed=1)
+    for _ in range(80):
+        action = rng.uniform(-1, 1, env.action_space.shape)
+        _, reward, terminated, _, info = env.step(action)
+        terms = {k: v for k, v in info.items() if k.startswith("reward_")}
+        assert set(terms) >= {
+            "reward_keypoints",
+            "reward_pose",
+            "reward_contact",
+            "reward_object_velocity",
+            "reward_lift",
+            "reward_slide",
+        }
+        assert reward == pytest.approx(sum(terms.values()))
+        assert isinstance(info["is_success"], bool)
+        assert {"max_slide_m", "lift_m", "phase"} <= set(info)
+        if terminated:
+            assert "failure" in info and "verdict" in info
+            break
+
+
+def test_same_seed_same_trajectory(env):
+    actions = np.random.default_rng(3).uniform(-1, 1, (60, env.action_space.shape[0]))
+    a = rollout(env, 7, actions)
+    b = rollout(env, 7, actions)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_pickle_round_trip_gives_the_same_episode(env):
+    clone = pickle.loads(pickle.dumps(env.unwrapped))
+    actions = np.zeros((30, env.action_space.shape[0]))
+    np.testing.assert_array_equal(rollout(env.unwrapped, 2, actions), rollout(clone, 2, actions))
+    clone.close()
+
+
+def test_episode_ends_by_itself_within_the_protocol(env):
+    controller = ScriptedGrasp(env)
+    obs, _ = env.reset(seed=0)
+    steps = 0
+    terminated = truncated = False
+    while not (terminated or truncated) and steps < 1000:
+        obs, _, terminated, truncated, info = env.step(controller(obs))
+        steps += 1
+    assert terminated and steps <= env.unwrapped.max_steps
+    assert info["failure"] is None or isinstance(info["failure"], str)
+    assert info["is_success"] == (info["failure"] is None)
+
+
+def test_grasp_index_option(env):
+    _, info = env.reset(seed=0, options={"grasp_index": 0})
+    assert info["grasp_index"] == 0
+    with pytest.raises(SemGraspError, match="out of range"):
+        env.reset(options={"grasp_index": 5})
+
+
+def test_instability_ends_the_episode_as_unstable(env):
+    env.reset(seed=0)
+    u = env.unwrapped
+    u.data.qvel[:] = 1e12  # blow the simulation up
+    obs, reward, terminated, _, info = env.step(np.zeros(env.action_space.shape))
+    assert terminated and info["failure"] == "unstable" and not info["is_success"]
+    assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+
+
+def test_scripted_controller_acts_like_a_policy(env):
+    controller = ScriptedGrasp(env)
+    obs, _ = env.reset(seed=0)
+    for _ in range(40):  # into the close phase
+        obs, *_ = env.step(controller(obs))
+    action, state = controller.predict(obs, deterministic=True)
+    assert action.shape == env.action_space.shape and state is None
+    assert np.abs(action).max() > 0  # it squeezes
+    batch = controller(np.stack([obs, obs]))
+    assert batch.shape == (2, *env.action_space.shape)
+
+
+def test_rgb_array_rendering():
+    env = gym.make(
+        "SemGrasp/MANOLift-v0", grasps=str(GRASPS), render_mode="rgb_array", width=160, height=120
+    )
+    env.reset(seed=0)
+    try:
+        frame = env.render()
+    except Exception as exc:  # pragma: no cover - depends on the machine
+        env.close()
+        pytest.skip(f"no OpenGL backend for offscreen rendering: {exc}")
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+    assert frame.std() > 5  # not a blank image
+    env.close()
+
+
+def test_bad_arguments_are_named():
+    grasps = load_grasps(GRASPS)
+    with pytest.raises(SemGraspError, match="protocol"):
+        gym.make("SemGrasp/MANOLift-v0", grasps=grasps, protocol="lift")
+    with pytest.raises(SemGraspError, match="render_mode"):
+        gym.make("SemGrasp/MANOLift-v0", grasps=grasps, render_mode="video")
+    with pytest.raises(SemGraspError, match="at least one"):
+        gym.make("SemGrasp/MANOLift-v0", grasps=[])
