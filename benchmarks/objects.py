@@ -28,12 +28,20 @@ import time
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--thresholds", default=None,
-                        help="comma-separated CoACD thresholds (default: the package default)")
-    parser.add_argument("--max-hulls", type=int, default=None,
-                        help="hull cap (default: the package default)")
-    parser.add_argument("--max-hull-vertices", type=int, default=None,
-                        help="vertex cap per hull (default: the package default)")
+    parser.add_argument(
+        "--thresholds",
+        default=None,
+        help="comma-separated CoACD thresholds (default: the package default)",
+    )
+    parser.add_argument(
+        "--max-hulls", type=int, default=None, help="hull cap (default: the package default)"
+    )
+    parser.add_argument(
+        "--max-hull-vertices",
+        type=int,
+        default=None,
+        help="vertex cap per hull (default: the package default)",
+    )
     parser.add_argument("--objects", default=None, help="comma-separated names (default: all)")
     parser.add_argument("--repeat", type=int, default=20, help="cached loads to time")
     parser.add_argument("--no-decompose", action="store_true",

@@ -178,6 +178,8 @@ class LiftEnv(gym.Env, EzPickle):
             -np.inf, np.inf, shape=(self.layout.size,), dtype=np.float64
         )
         self._grasp_index = 0
+        # One-hot phase rows with room for phase progress and time (the observation's tail).
+        self._phase_rows = np.hstack([np.eye(4), np.zeros((4, 2))])
 
     # ------------------------------------------------------------------ construction
     def _make_hand(self) -> LiftHand:
@@ -327,7 +329,10 @@ class LiftEnv(gym.Env, EzPickle):
         mujoco.mj_step(m, d, nstep=self.frame_skip)
         unstable = scene.warning_count() > self._warnings0 or not math.isfinite(d.qpos.sum())
 
-        obs = self._observation(s) if not unstable else np.zeros(self.layout.size)
+        if unstable:
+            obs, self._kp_dist = np.zeros(self.layout.size), 0.0
+        else:
+            obs = self._observation(s)
         rel, z = self._object_in_wrist(), float(d.xpos[scene.object_body, 2])
         if self._released and not unstable:
             self._rel_traj.append(rel)
@@ -413,41 +418,37 @@ class LiftEnv(gym.Env, EzPickle):
         scene, d = self._scene, self._scene.data
         q = d.qpos[scene.hand_qpos]
         qd = d.qvel[scene.hand_qvel]
-        p_w, R_w = self._wrist()
-        body = scene.object_body
-        p_o, R_o = d.xpos[body], d.xmat[body].reshape(3, 3)
-        goal = self._goal_object @ R_o.T + p_o
-        kp = d.site_xpos[scene.keypoint_sites]
-        target = self._target
-        rot_err = _rotvec(R_w.T @ self._wrist_rot_ref)
-        v_o = d.qvel[scene.object_qvel : scene.object_qvel + 3] - qd[:3]
-        w_o = R_o @ d.qvel[scene.object_qvel + 3 : scene.object_qvel + 6]
-        phase = np.zeros(4)
-        phase[s.phase] = 1.0
-        self._kp_error = (goal - kp) @ R_w
-        parts = [
-            q[6:],
-            0.1 * qd[6:],
-            self._ref.qpos[6:] - q[6:],
-            R_w.T @ (target[:3] - q[:3]),
-            rot_err,
-            self._kp_error.ravel(),
-            R_w.T @ (p_o - p_w),
-            (R_w.T @ R_o)[:, :2].T.ravel(),
-            R_w.T @ v_o,
-            R_w.T @ w_o,
-            self._contacts(),
-            phase,
-            [s.progress, min(self._step_count * self.dt / self.protocol.duration, 1.0)],
-        ]
-        return np.concatenate(parts)
+        b, w, o = scene.object_body, scene.wrist_body, scene.object_qvel
+        p_w, R_w = d.xpos[w], d.xmat[w].reshape(3, 3)
+        p_o, R_o = d.xpos[b], d.xmat[b].reshape(3, 3)
+        kp_error = (self._goal_object @ R_o.T + p_o - d.site_xpos[scene.keypoint_sites]) @ R_w
+        self._kp_dist = float(np.sqrt((kp_error * kp_error).sum(axis=1)).sum()) / len(kp_error)
+        tail = self._phase_rows[s.phase].copy()
+        tail[-2:] = s.progress, min(self._step_count * self.dt / self.protocol.duration, 1.0)
+        # The object's angular velocity is body-local in qvel: turn it to the world first.
+        return np.concatenate(
+            [
+                q[6:],
+                0.1 * qd[6:],
+                self._ref.qpos[6:] - q[6:],
+                (self._target[:3] - q[:3]) @ R_w,
+                _rotvec(R_w.T @ self._wrist_rot_ref),
+                kp_error.ravel(),
+                (p_o - p_w) @ R_w,
+                (R_w.T @ R_o)[:, :2].T.ravel(),
+                (d.qvel[o : o + 3] - qd[:3]) @ R_w,
+                (R_o @ d.qvel[o + 3 : o + 6]) @ R_w,
+                self._contacts(),
+                tail,
+            ]
+        )
 
     # ------------------------------------------------------------------ reward
     def _reward_terms(self, obs: NDArray, terminated: bool) -> dict[str, float]:
         L = self.layout
         released = self._released
         return {
-            "keypoints": self.reward_keypoints(obs[L["keypoint_error"]]),
+            "keypoints": self.reward_keypoints(self._kp_dist),
             "pose": self.reward_pose(obs[L["finger_error"]]),
             "contact": self.reward_contact(obs[L["contacts"]]),
             "object_velocity": self.reward_object_velocity(obs[L["object_linvel"]], released),
@@ -456,14 +457,14 @@ class LiftEnv(gym.Env, EzPickle):
             "success": self.reward_success(terminated),
         }
 
-    def reward_keypoints(self, keypoint_error: NDArray) -> float:
-        """exp(-mean keypoint distance / 2 cm): tracking of the reference keypoints."""
-        dist = np.linalg.norm(keypoint_error.reshape(-1, 3), axis=1).mean()
-        return self._weights["keypoints"] * float(np.exp(-dist / 0.02))
+    def reward_keypoints(self, mean_distance: float) -> float:
+        """exp(-mean keypoint distance (m) / 2 cm): tracking of the reference keypoints."""
+        return self._weights["keypoints"] * math.exp(-mean_distance / 0.02)
 
     def reward_pose(self, finger_error: NDArray) -> float:
         """exp(-mean |finger angle error| / 0.2 rad): tracking of the reference pose."""
-        return self._weights["pose"] * float(np.exp(-np.abs(finger_error).mean() / 0.2))
+        mean = float(np.abs(finger_error).sum()) / len(finger_error)
+        return self._weights["pose"] * math.exp(-mean / 0.2)
 
     def reward_contact(self, contacts: NDArray) -> float:
         """Share of the reference's contact links that touch the object."""
@@ -476,13 +477,13 @@ class LiftEnv(gym.Env, EzPickle):
         """-|object velocity relative to the wrist| (m/s), once released."""
         if not released:
             return 0.0
-        return -self._weights["object_velocity"] * float(np.linalg.norm(object_linvel))
+        return -self._weights["object_velocity"] * math.sqrt(object_linvel @ object_linvel)
 
     def reward_lift(self, released: bool) -> float:
         """Lift progress: object rise / lift height, clipped to [0, 1], once released."""
         if not released or self.protocol.name != "semgrasp":
             return 0.0
-        return self._weights["lift"] * float(np.clip(self._lift / self.protocol.lift_height, 0, 1))
+        return self._weights["lift"] * min(max(self._lift / self.protocol.lift_height, 0.0), 1.0)
 
     def reward_slide(self, released: bool) -> float:
         """-(largest slide so far / slide threshold), once released."""

@@ -23,8 +23,8 @@ loss, no coupling task, no coupling limit. A third row switches off only the lim
 and the coupling in the retargeter itself, to separate their effect from the task
 implementation.
 
-    .venv/bin/python benchmarks/retarget.py            # N = 500 per set
-    .venv/bin/python benchmarks/retarget.py --n 100    # quicker
+    .venv/bin/python benchmarks/retargeting.py            # N = 500 per set
+    .venv/bin/python benchmarks/retargeting.py --n 100    # quicker
 """
 
 from __future__ import annotations
@@ -32,21 +32,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import sys
 import time
-from pathlib import Path
 
-# This script is named like the package it measures: keep its folder off the import path.
-_HERE = Path(__file__).resolve().parent
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+import mink
+import numpy as np
 
-import mink  # noqa: E402
-import numpy as np  # noqa: E402
-
-import retarget  # noqa: E402
-from retarget import RetargetConfig, Retargeter  # noqa: E402
-from retarget.keypoint_map import keypoint_weights  # noqa: E402
-from retarget.samples import (  # noqa: E402
+import retarget
+from retarget import RetargetConfig, Retargeter
+from retarget.keypoint_map import keypoint_weights
+from retarget.samples import (
     natural_mano_grasps,
     random_shadow_poses,
     shadow_keypoints,

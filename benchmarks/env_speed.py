@@ -1,0 +1,143 @@
+"""Speed of the lift environments against raw MuJoCo and against gymnasium-robotics.
+
+1. For each hand: episodes with the scripted controller; the same controls are then
+   replayed with bare ``mj_step`` on the same compiled model from the same reset states.
+   Prints physics steps/s of both and their ratio (target >= 0.9): the cost of the
+   environment's observation, reward and bookkeeping.
+2. ShadowLift against gymnasium-robotics' HandManipulateBlock-v1, physics steps/s side by
+   side. HandManipulateBlock crashes at reset with MuJoCo >= 3.17, so it runs in a separate
+   venv with mujoco==3.2.7 (``--peer-python``; create it with
+   ``python3 -m venv /work/peer-venv && /work/peer-venv/bin/pip install mujoco==3.2.7
+   gymnasium-robotics``). Skipped with a note when that interpreter is missing.
+
+    .venv/bin/python benchmarks/env_speed.py [--episodes 10] [--peer-python PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+
+import semgrasp_env  # noqa: F401
+from semgrasp_env.controllers import ScriptedGrasp
+from semgrasp_env.paths import assets_dir
+
+PEER = r"""
+import json, sys, time
+import gymnasium as gym, gymnasium_robotics, mujoco, numpy as np
+gym.register_envs(gymnasium_robotics)
+env = gym.make("HandManipulateBlock-v1")
+u = env.unwrapped
+env.reset(seed=0)
+rng = np.random.default_rng(0)
+n, t = 0, 0.0
+for _ in range(int(sys.argv[1])):
+    a = rng.uniform(-1, 1, env.action_space.shape)
+    t0 = time.perf_counter()
+    _, _, term, trunc, _ = env.step(a)
+    t += time.perf_counter() - t0
+    n += 1
+    if term or trunc:
+        env.reset()
+print(json.dumps({"steps": n, "seconds": t, "substeps": u.n_substeps,
+                  "timestep": u.model.opt.timestep, "mujoco": mujoco.__version__}))
+"""
+
+
+def grasp_file() -> Path:
+    default = assets_dir() / "grasps" / "default.npz"
+    if default.exists():
+        return default
+    return Path(__file__).resolve().parents[1] / "tests" / "data" / "can_power.json"
+
+
+def measure(env_id: str, episodes: int) -> dict:
+    env = gym.make(env_id, grasps=str(grasp_file()))
+    u = env.unwrapped
+    controller = ScriptedGrasp(env)
+    n_grasps = len(u.grasps)
+    env_time, steps, episodes_log = 0.0, 0, []
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=ep, options={"grasp_index": ep % n_grasps})
+        controls, active = [], []
+        done = False
+        while not done:
+            action = controller(obs)
+            t0 = time.perf_counter()
+            obs, _, terminated, truncated, _ = env.step(action)
+            env_time += time.perf_counter() - t0
+            controls.append(u.data.ctrl.copy())
+            active.append(u.data.eq_active.copy())
+            steps += 1
+            done = terminated or truncated
+        episodes_log.append((ep, controls, active))
+    raw_time = 0.0
+    for ep, controls, active in episodes_log:
+        env.reset(seed=ep, options={"grasp_index": ep % n_grasps})
+        m, d = u.model, u.data
+        t0 = time.perf_counter()
+        for ctrl, eq in zip(controls, active, strict=True):
+            d.eq_active[:] = eq
+            d.ctrl[:] = ctrl
+            mujoco.mj_step(m, d, nstep=u.frame_skip)
+        raw_time += time.perf_counter() - t0
+    env.close()
+    physics_steps = steps * u.frame_skip
+    return {
+        "env_id": env_id,
+        "physics_steps": physics_steps,
+        "env_rate": physics_steps / env_time,
+        "raw_rate": physics_steps / raw_time,
+        "ratio": raw_time / env_time,
+        "env_steps_per_s": steps / env_time,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--peer-python", default="/work/peer-venv/bin/python")
+    parser.add_argument("--peer-steps", type=int, default=2000)
+    args = parser.parse_args()
+    print(f"grasps: {grasp_file()}")
+    print(
+        f"{'env':<26} {'env phys steps/s':>17} {'raw mj_step/s':>14} {'ratio':>6} "
+        f"{'env steps/s':>12}"
+    )
+    shadow = None
+    for env_id in ("SemGrasp/MANOLift-v0", "SemGrasp/ShadowLift-v0"):
+        r = measure(env_id, args.episodes)
+        shadow = r if "Shadow" in env_id else shadow
+        print(
+            f"{env_id:<26} {r['env_rate']:17.0f} {r['raw_rate']:14.0f} {r['ratio']:6.3f} "
+            f"{r['env_steps_per_s']:12.0f}"
+        )
+    peer = Path(args.peer_python)
+    if not peer.exists():
+        print(f"\nHandManipulateBlock-v1: skipped ({peer} missing; see this script's docstring)")
+        return
+    out = subprocess.run(
+        [str(peer), "-c", PEER, str(args.peer_steps)], capture_output=True, text=True, check=False
+    )
+    if out.returncode != 0:
+        print(f"\nHandManipulateBlock-v1 failed:\n{out.stderr[-2000:]}")
+        return
+    p = json.loads(out.stdout.strip().splitlines()[-1])
+    peer_rate = p["steps"] * p["substeps"] / p["seconds"]
+    print(
+        f"\nper physics step (timestep {p['timestep']} s both): "
+        f"ShadowLift-v0 {shadow['env_rate']:.0f}/s (mujoco {mujoco.__version__}) vs "
+        f"HandManipulateBlock-v1 {peer_rate:.0f}/s (mujoco {p['mujoco']}, "
+        f"{p['substeps']} substeps per step): ratio {shadow['env_rate'] / peer_rate:.2f}"
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())
