@@ -9,6 +9,9 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
+# Headless rendering: must be chosen before mujoco is first imported.
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+
 
 @pytest.fixture(autouse=True, scope="session")
 def _isolated_dirs(tmp_path_factory):
@@ -18,7 +21,6 @@ def _isolated_dirs(tmp_path_factory):
     old_env = {k: os.environ.get(k) for k in ("SEMGRASP_ENV_CACHE", "SEMGRASP_ENV_DATA")}
     os.environ["SEMGRASP_ENV_CACHE"] = str(root / "cache")
     os.environ["SEMGRASP_ENV_DATA"] = str(root / "data")
-    os.environ.setdefault("MUJOCO_GL", "osmesa")
     old_cwd = os.getcwd()
     os.chdir(root)
     yield root

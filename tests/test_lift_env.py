@@ -143,7 +143,7 @@ def test_rgb_array_rendering():
     env.reset(seed=0)
     try:
         frame = env.render()
-    except Exception as exc:  # pragma: no cover - depends on the machine
+    except SemGraspError as exc:  # pragma: no cover - depends on the machine
         env.close()
         pytest.skip(f"no OpenGL backend for offscreen rendering: {exc}")
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8

@@ -501,7 +501,14 @@ class LiftEnv(gym.Env, EzPickle):
     def render(self):
         if self.render_mode == "rgb_array":
             if self._renderer is None:
-                self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+                try:
+                    self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+                except Exception as exc:
+                    raise SemGraspError(
+                        f"offscreen rendering failed ({exc}); without a display set "
+                        "MUJOCO_GL=osmesa (CPU, Debian package libosmesa6) or MUJOCO_GL=egl "
+                        "(GPU) before Python starts"
+                    ) from exc
             self._renderer.update_scene(self.data, camera="grasp")
             return self._renderer.render()
         if self.render_mode == "human":
