@@ -1,0 +1,79 @@
+"""File names of a training run folder (the ``--out DIR`` of ``semgrasp-env train``).
+
+::
+
+    DIR/model.zip              final PPO model (SB3 zip)
+    DIR/vecnormalize.pkl       its VecNormalize statistics (SB3 pickle, rl-zoo3's name)
+    DIR/policy.json            metadata: hand, env id, grasps, hyperparameters, timings
+    DIR/config.yml             the hyperparameters used, in rl-zoo3's format
+    DIR/best/best_model.zip    model with the best mean evaluation reward so far
+    DIR/best/vecnormalize.pkl  its statistics
+    DIR/checkpoints/rl_model_<N>_steps.zip, rl_model_vecnormalize_<N>_steps.pkl
+    DIR/eval/evaluations.npz   EvalCallback log: timesteps, results, ep_lengths, successes
+    DIR/tb/PPO_1/              TensorBoard event files
+    DIR/monitor/               per-env Monitor CSVs (episode return, length, is_success)
+
+A shipped policy (``policies/mano``, ``policies/shadow``) is ``model.zip`` +
+``vecnormalize.pkl`` + ``policy.json`` + ``MODEL_CARD.md``.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+__all__ = [
+    "BEST_DIR",
+    "CHECKPOINT_DIR",
+    "CHECKPOINT_PREFIX",
+    "CONFIG",
+    "EVALUATIONS",
+    "EVAL_DIR",
+    "METADATA",
+    "MODEL",
+    "MONITOR_DIR",
+    "TENSORBOARD_DIR",
+    "VECNORMALIZE",
+    "checkpoint_stats",
+    "checkpoint_steps",
+    "latest_checkpoint",
+]
+
+MODEL = "model.zip"
+VECNORMALIZE = "vecnormalize.pkl"
+METADATA = "policy.json"
+CONFIG = "config.yml"
+BEST_DIR = "best"
+BEST_MODEL = "best_model.zip"
+CHECKPOINT_DIR = "checkpoints"
+CHECKPOINT_PREFIX = "rl_model"
+EVAL_DIR = "eval"
+EVALUATIONS = "evaluations.npz"
+TENSORBOARD_DIR = "tb"
+MONITOR_DIR = "monitor"
+
+_CHECKPOINT = re.compile(rf"^{CHECKPOINT_PREFIX}_(\d+)_steps\.zip$")
+
+
+def checkpoint_steps(path: str | Path) -> int | None:
+    """Return N of a ``rl_model_<N>_steps.zip`` checkpoint, or None for another name."""
+    match = _CHECKPOINT.match(Path(path).name)
+    return int(match.group(1)) if match else None
+
+
+def checkpoint_stats(path: str | Path) -> Path:
+    """Return the VecNormalize file that CheckpointCallback writes beside checkpoint ``path``."""
+    path = Path(path)
+    steps = checkpoint_steps(path)
+    if steps is None:
+        return path.with_name(VECNORMALIZE)
+    return path.with_name(f"{CHECKPOINT_PREFIX}_vecnormalize_{steps}_steps.pkl")
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path | None:
+    """Return the checkpoint with the most steps in ``run_dir/checkpoints``, or None."""
+    folder = Path(run_dir) / CHECKPOINT_DIR
+    if not folder.is_dir():
+        return None
+    found = [(checkpoint_steps(p), p) for p in folder.iterdir() if checkpoint_steps(p) is not None]
+    return max(found)[1] if found else None

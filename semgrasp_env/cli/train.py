@@ -1,0 +1,130 @@
+"""``semgrasp-env train``: train a PPO lift policy (stable-baselines3) for one hand."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["register", "run"]
+
+
+def _override(text: str):
+    import yaml
+
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"{text!r}: write KEY=VALUE, e.g. n_steps=512")
+    return key, yaml.safe_load(value)
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "train",
+        help="train a PPO lift policy for the MANO or Shadow hand",
+        description=(
+            "Train a PPO lift policy (stable-baselines3) in SemGrasp/MANOLift-v0 or "
+            "SemGrasp/ShadowLift-v0 over a grasp file. DIR gets model.zip, "
+            "vecnormalize.pkl, policy.json, checkpoints/, best/ (best held-out success), "
+            "eval/evaluations.npz, tb/ (TensorBoard: tensorboard --logdir DIR/tb) and "
+            "monitor/. Load the result with policies.load(DIR) or --policy DIR."
+        ),
+        epilog=(
+            "Hyperparameters come from an rl-zoo3-format YAML keyed by env id (default: "
+            "policies/configs/ppo.yml); --hyperparams KEY=VALUE overrides single values."
+        ),
+    )
+    parser.add_argument("--hand", required=True, choices=("mano", "shadow"))
+    parser.add_argument(
+        "--grasps", required=True, type=Path, help="training grasps (.npz, .json, .jsonl)"
+    )
+    parser.add_argument(
+        "--timesteps",
+        type=float,
+        default=None,
+        help="total environment steps, e.g. 5e6 (default: the config's n_timesteps); "
+        "with --resume, the total to reach",
+    )
+    parser.add_argument("--out", required=True, type=Path, help="run folder (created)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of PPO and envs (default 0)")
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="CHECKPOINT",
+        help="continue from a checkpoint zip (its vecnormalize pkl beside it) or the latest "
+        "checkpoint of a run folder",
+    )
+    parser.add_argument(
+        "--eval-grasps",
+        type=Path,
+        default=None,
+        help="held-out grasps for eval/success_rate (default: the training grasps)",
+    )
+    parser.add_argument("--fits", type=Path, default=None, help="Shadow: fits of --grasps")
+    parser.add_argument(
+        "--eval-fits", type=Path, default=None, help="Shadow: fits of --eval-grasps"
+    )
+    parser.add_argument("--config", type=Path, default=None, help="hyperparameter YAML")
+    parser.add_argument(
+        "--hyperparams",
+        type=_override,
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override hyperparameters, e.g. n_steps=512 learning_rate=lin_3e-4",
+    )
+    parser.add_argument(
+        "--vec-env", choices=("dummy", "subproc"), default="dummy", help="(default dummy)"
+    )
+    parser.add_argument(
+        "--eval-freq",
+        type=float,
+        default=25_000,
+        help="env steps between evaluations (default 25000; 0: none)",
+    )
+    parser.add_argument(
+        "--checkpoint-freq",
+        type=float,
+        default=100_000,
+        help="env steps between checkpoints (default 100000; 0: none)",
+    )
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--verbose", action="store_true", help="print SB3's training table")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import policies
+
+    timesteps = None if args.timesteps is None else int(args.timesteps)
+    print(
+        f"training {args.hand} on {args.grasps}, evaluating on "
+        f"{args.eval_grasps or args.grasps} -> {args.out}"
+    )
+    result = policies.train(
+        args.hand,
+        args.grasps,
+        args.out,
+        timesteps=timesteps,
+        seed=args.seed,
+        resume=args.resume,
+        eval_grasps=args.eval_grasps,
+        fits=args.fits,
+        eval_fits=args.eval_fits,
+        config=args.config,
+        overrides=dict(args.hyperparams),
+        vec_env=args.vec_env,
+        eval_freq=int(args.eval_freq),
+        checkpoint_freq=int(args.checkpoint_freq),
+        torch_threads=args.threads,
+        progress_bar=not args.no_progress,
+        verbose=int(args.verbose),
+    )
+    best = "n/a" if result.best_success_rate is None else f"{100 * result.best_success_rate:.1f} %"
+    print(
+        f"{result.timesteps} steps, {result.wall_time_s:.0f} s this run "
+        f"({result.steps_per_s:.0f} steps/s); best held-out success {best}\n"
+        f"model: {result.model_path}"
+    )
+    return 0
