@@ -228,6 +228,10 @@ def _positive_int(value: Any, key: str, where: str) -> int:
 
 def _schedule(value: Any, key: str, where: str):
     if isinstance(value, str):
+        try:  # YAML 1.1 reads 1e-4 (no dot) as a string; rl-zoo3 files write !!float 1e-4
+            return float(value)
+        except ValueError:
+            pass
         kind, _, number = value.partition("_")
         if kind != "lin":
             raise ConfigError(f"{where}: {key} {value!r}: use a number or 'lin_<initial>'")

@@ -82,6 +82,7 @@ def train(
     torch_threads: int = 1,
     progress_bar: bool = True,
     verbose: int = 0,
+    command: str | None = None,
 ) -> TrainResult:
     """Train a PPO lift policy for ``hand`` on ``grasps`` and save it in ``out``.
 
@@ -106,6 +107,8 @@ def train(
         torch_threads: ``torch.set_num_threads`` during training.
         progress_bar: Show SB3's progress bar.
         verbose: SB3 verbosity (0 quiet, 1 logs the training table to stdout).
+        command: The command line that started the run, recorded in ``policy.json``
+            (the CLI passes its own).
 
     Returns:
         A :class:`TrainResult`.
@@ -222,6 +225,7 @@ def train(
         hand, gym_id, hp, grasps, train_set, eval_path, eval_set, eval_grasps is None,
         fits, seed, venv,
     )  # fmt: skip
+    metadata["command"] = command
     _write_config(out / layout.CONFIG, hp)
     previous = _read_json(out / layout.METADATA) if checkpoint is not None else {}
     # Written now (a run in progress can be loaded and evaluated) and completed at the end.

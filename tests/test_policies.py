@@ -198,6 +198,25 @@ def test_grasp_cycle_visits_each_grasp_once_per_evaluation():
     env.close()
 
 
+def test_ship_writes_a_loadable_policy_with_a_model_card(run_dir, grasp_pair, tmp_path):
+    from policies.shipping import ship
+
+    _, heldout = grasp_pair
+    dest = ship(run_dir, "mano", heldout=heldout, dest=tmp_path / "mano")
+    for name in (layout.MODEL, layout.VECNORMALIZE, layout.METADATA, layout.EVALUATIONS):
+        assert (dest / name).is_file(), name
+    card = (dest / "MODEL_CARD.md").read_text()
+    assert "semgrasp-env train --hand mano" in card  # the command to reproduce
+    assert "held-out" in card and "training" in card and "1,024" in card
+    shipped = policies.load(dest)
+    obs = np.linspace(-1, 1, shipped.model.observation_space.shape[0])
+    np.testing.assert_array_equal(shipped(obs), policies.load(run_dir)(obs))
+    meta = json.loads((dest / layout.METADATA).read_text())
+    assert meta["evaluation"]["held-out"]["n"] == 1
+    with pytest.raises(ConfigError, match="not shadow"):
+        ship(run_dir, "shadow", heldout=heldout, dest=tmp_path / "shadow")
+
+
 # ---------------------------------------------------------------- errors
 
 
@@ -281,6 +300,8 @@ def test_hyperparams_parsing_like_rl_zoo(tmp_path):
     hp = policies.read_hyperparams(f, "SemGrasp/MANOLift-v0")
     assert hp.n_timesteps == 100_000 and hp.normalize
     assert hp.normalize_kwargs == {"norm_reward": False}
+    assert policies.read_hyperparams(f, "SemGrasp/MANOLift-v0", {"learning_rate": "1e-4"}
+                                     ).ppo_kwargs["learning_rate"] == 1e-4  # fmt: skip
     lr = hp.ppo_kwargs["learning_rate"]
     assert isinstance(lr, LinearSchedule) and lr(1.0) == 1e-3 and lr(0.5) == 5e-4
     import torch

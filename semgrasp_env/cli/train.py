@@ -14,6 +14,11 @@ def _override(text: str):
     key, sep, value = text.partition("=")
     if not sep or not key:
         raise argparse.ArgumentTypeError(f"{text!r}: write KEY=VALUE, e.g. n_steps=512")
+    for number in (int, float):  # YAML reads 1e-4 (no dot) as a string
+        try:
+            return key, number(value)
+        except ValueError:
+            pass
     return key, yaml.safe_load(value)
 
 
@@ -94,6 +99,29 @@ def register(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
+def command(args: argparse.Namespace) -> str:
+    """The command line that reproduces ``args`` (recorded in the run's policy.json)."""
+    import shlex
+
+    words = ["semgrasp-env", "train", "--hand", args.hand, "--grasps", str(args.grasps)]
+    if args.timesteps is not None:
+        words += ["--timesteps", f"{int(args.timesteps)}"]
+    words += ["--out", str(args.out), "--seed", str(args.seed)]
+    for flag in ("resume", "eval_grasps", "fits", "eval_fits", "config"):
+        value = getattr(args, flag)
+        if value is not None:
+            words += [f"--{flag.replace('_', '-')}", str(value)]
+    if args.hyperparams:
+        words += ["--hyperparams", *(f"{k}={v}" for k, v in args.hyperparams)]
+    if args.vec_env != "dummy":
+        words += ["--vec-env", args.vec_env]
+    words += ["--eval-freq", f"{int(args.eval_freq)}"]
+    words += ["--checkpoint-freq", f"{int(args.checkpoint_freq)}"]
+    if args.threads != 1:
+        words += ["--threads", str(args.threads)]
+    return " ".join(shlex.quote(w) for w in words)
+
+
 def run(args: argparse.Namespace) -> int:
     import policies
 
@@ -120,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
         torch_threads=args.threads,
         progress_bar=not args.no_progress,
         verbose=int(args.verbose),
+        command=command(args),
     )
     best = "n/a" if result.best_success_rate is None else f"{100 * result.best_success_rate:.1f} %"
     print(
