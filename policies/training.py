@@ -94,7 +94,7 @@ def train(
             ``n_timesteps``. On resume: the total to reach, counting the checkpoint's.
         seed: Seed of PPO (torch, numpy) and of the envs (``seed + i``).
         resume: A checkpoint (``rl_model_<N>_steps.zip`` with its statistics beside it)
-            or a run folder (its latest checkpoint).
+            or a run folder (the newer of its final model and its latest checkpoint).
         eval_grasps: Held-out grasp file for the evaluations; None evaluates on the
             training grasps (recorded as such in ``policy.json``).
         fits: Shadow only: retargeting fits of ``grasps`` (``semgrasp-env retarget``).
@@ -288,10 +288,16 @@ def _resume_point(resume: str | os.PathLike) -> tuple[Path, Path | None]:
     path = Path(resume)
     if path.is_dir():
         found = layout.latest_checkpoint(path)
+        final = path / layout.MODEL
+        meta = _read_json(path / layout.METADATA)
+        if final.is_file() and meta.get("complete"):  # a finished run: its final model
+            if found is None or int(meta.get("timesteps", 0)) >= layout.checkpoint_steps(found):
+                found = final
         if found is None:
             raise PolicyFileError(
-                f"cannot resume from {path}: it has no {layout.CHECKPOINT_DIR}/"
-                f"{layout.CHECKPOINT_PREFIX}_<N>_steps.zip; pass a checkpoint file"
+                f"cannot resume from {path}: it has no {layout.MODEL} of a finished run nor "
+                f"{layout.CHECKPOINT_DIR}/{layout.CHECKPOINT_PREFIX}_<N>_steps.zip; pass a "
+                "checkpoint file"
             )
         path = found
     if not path.is_file():

@@ -155,6 +155,13 @@ def test_resume_continues_the_run_and_its_learning_curve(run_dir, tmp_path, gras
     meta = json.loads((out / layout.METADATA).read_text())
     assert meta["timesteps"] == 1536 and meta["resumed_from"] == str(ckpt)
     assert policies.load(out).model.num_timesteps == 1536
+    # A run folder resumes from the newer of its final model and its latest checkpoint.
+    result = policies.train(
+        "mano", train, out, timesteps=1792, resume=out, eval_grasps=heldout, seed=3,
+        overrides=TINY_OVERRIDES, eval_freq=0, checkpoint_freq=0, progress_bar=False,
+    )  # fmt: skip
+    meta = json.loads((out / layout.METADATA).read_text())
+    assert meta["resumed_from"] == str(out / layout.MODEL) and result.timesteps == 1792
 
 
 def test_same_seed_same_policy(tmp_path):
@@ -264,7 +271,7 @@ def test_train_refuses_bad_input(tmp_path, run_dir):
         policies.train("allegro", GRASPS, tmp_path / "x", timesteps=10)
     with pytest.raises(PolicyFileError, match="does not exist"):
         policies.train("mano", GRASPS, tmp_path / "x", resume=tmp_path / "none.zip")
-    with pytest.raises(PolicyFileError, match="has no checkpoints"):
+    with pytest.raises(PolicyFileError, match=r"has no model\.zip of a finished run"):
         policies.train("mano", GRASPS, tmp_path / "x", resume=tmp_path)
     assert not (tmp_path / "x").exists()
     # The CLI turns them into exit code 2 with the message.
