@@ -164,32 +164,26 @@ def train(
         env_kwargs=hp.env_kwargs, cycle=True,
     )  # fmt: skip
     resumed_steps = None
-    if checkpoint is not None:
-        model_path, stats_path = checkpoint
-        if hp.normalize:
-            if stats_path is None:
-                raise PolicyFileError(
-                    f"cannot resume from {model_path}: its VecNormalize statistics "
-                    f"({layout.checkpoint_stats(model_path).name}) are missing beside it"
-                )
-            venv = VecNormalize.load(str(stats_path), venv)
-            venv.training = True
-        model = PPO.load(
-            model_path, env=venv, device="cpu", tensorboard_log=str(out / layout.TENSORBOARD_DIR)
-        )
-        model.set_random_seed(seed)
-        resumed_steps = int(model.num_timesteps)
-    else:
-        if hp.normalize:
-            venv = VecNormalize(venv, **hp.normalize_kwargs)
-        model = PPO(
-            env=venv,
-            seed=seed,
-            device="cpu",
-            verbose=verbose,
-            tensorboard_log=str(out / layout.TENSORBOARD_DIR),
-            **hp.ppo_kwargs,
-        )
+    try:
+        if checkpoint is not None:
+            venv, model = _load_checkpoint(checkpoint, venv, hp, hand, out, verbose)
+            model.set_random_seed(seed)
+            resumed_steps = int(model.num_timesteps)
+        else:
+            if hp.normalize:
+                venv = VecNormalize(venv, **hp.normalize_kwargs)
+            model = PPO(
+                env=venv,
+                seed=seed,
+                device="cpu",
+                verbose=verbose,
+                tensorboard_log=str(out / layout.TENSORBOARD_DIR),
+                **hp.ppo_kwargs,
+            )
+    except BaseException:
+        venv.close()
+        eval_venv.close()
+        raise
     if hp.normalize:
         eval_venv = VecNormalize(eval_venv, training=False, norm_reward=False)
 
@@ -282,6 +276,43 @@ def train(
         steps_per_s=steps / wall if wall > 0 else 0.0,
         best_success_rate=best,
     )
+
+
+def _load_checkpoint(checkpoint, venv, hp: Hyperparams, hand: str, out: Path, verbose: int):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    model_path, stats_path = checkpoint
+    if hp.normalize:
+        if stats_path is None:
+            raise PolicyFileError(
+                f"cannot resume from {model_path}: its VecNormalize statistics "
+                f"({layout.checkpoint_stats(model_path).name}) are missing beside it"
+            )
+        try:
+            venv = VecNormalize.load(str(stats_path), venv)
+        except Exception as exc:  # pickle, attribute or shape errors
+            raise PolicyFileError(
+                f"cannot resume: {stats_path} does not hold VecNormalize statistics for the "
+                f"{hand} env ({exc})"
+            ) from exc
+        venv.training = True
+    try:
+        model = PPO.load(
+            model_path,
+            env=venv,
+            device="cpu",
+            verbose=verbose,
+            tensorboard_log=str(out / layout.TENSORBOARD_DIR),
+        )
+    except ValueError as exc:  # SB3: spaces do not match
+        raise PolicyFileError(
+            f"cannot resume from {model_path} with the {hand} env: {exc}; resume a "
+            "checkpoint of the same hand"
+        ) from exc
+    except Exception as exc:
+        raise PolicyFileError(f"cannot read the checkpoint {model_path}: {exc}") from exc
+    return venv, model
 
 
 def _resume_point(resume: str | os.PathLike) -> tuple[Path, Path | None]:

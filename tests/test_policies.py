@@ -274,6 +274,9 @@ def test_train_refuses_bad_input(tmp_path, run_dir):
     with pytest.raises(PolicyFileError, match=r"has no model\.zip of a finished run"):
         policies.train("mano", GRASPS, tmp_path / "x", resume=tmp_path)
     assert not (tmp_path / "x").exists()
+    ckpt = run_dir / layout.CHECKPOINT_DIR / "rl_model_512_steps.zip"
+    with pytest.raises(PolicyFileError, match=r"cannot resume.*shadow"):
+        policies.train("shadow", GRASPS, tmp_path / "s", resume=ckpt, overrides=TINY_OVERRIDES)
     # The CLI turns them into exit code 2 with the message.
     assert main(["train", "--hand", "mano", "--grasps", str(tmp_path / "no.json"),
                  "--out", str(tmp_path / "y")]) == 2  # fmt: skip
