@@ -21,6 +21,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
 from policies import layout
+from semgrasp_env.envs.success import FAILURES
 
 __all__ = ["GraspEvalCallback", "RewardTermsCallback", "SaveBestBySuccess"]
 
@@ -57,7 +58,8 @@ class RewardTermsCallback(BaseCallback):
             values = [e.get(term, 0.0) for e in self._episodes]
             self.logger.record(f"reward/{term}", float(np.mean(values)))
         n = len(self._failures)
-        for reason in sorted(set(self._failures)):
+        # Every reason each time (0 when absent), so that the shares of a rollout add to 1.
+        for reason in sorted({*FAILURES, "success", *self._failures}):
             self.logger.record(f"failure/{reason}", self._failures.count(reason) / n)
         self._episodes, self._failures = [], []
 

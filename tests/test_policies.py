@@ -90,6 +90,11 @@ def test_tensorboard_has_success_rate_and_reward_terms(run_dir):
     tags = set(acc.Tags()["scalars"])
     assert {"eval/success_rate", "eval/mean_reward", "rollout/ep_rew_mean"} <= tags
     assert {"reward/keypoints", "reward/slide", "reward/lift", "reward/success"} <= tags
+    reasons = [t for t in tags if t.startswith("failure/")]
+    assert {"failure/success", "failure/dropped", "failure/slid"} <= set(reasons)
+    last = [acc.Scalars(t)[-1] for t in reasons]
+    assert len({e.step for e in last}) == 1  # all logged at the same rollout
+    assert sum(e.value for e in last) == pytest.approx(1.0)
 
 
 def test_loaded_policy_is_deterministic_and_normalises(run_dir):
