@@ -3,7 +3,11 @@
 #   python -m rl_zoo3.train --algo ppo --gym-packages semgrasp_env \
 #       --env SemGrasp/ShadowLift-v0 -conf policies/configs/ppo.yml
 # Episodes are 150 steps (3 s at 50 Hz); actions are residuals on the scripted targets.
-# Values: see the README's "Training policies" section for the pilots behind them.
+# Values: see the README's "Training policies" section for the pilots behind them: 4 envs
+# in a DummyVecEnv measured fastest on 2 cores; lr 3e-4 with 5 epochs of 512-sample
+# minibatches learned fastest of the three settings piloted (approx_kl ~0.27; 10 epochs
+# of 256 gave approx_kl 1-50 on the 51-D MANO action, lr 1e-4 learned slowest);
+# log_std_init -1 (std 0.37 of the [-1, 1] residual) keeps the start near the script.
 
 SemGrasp/MANOLift-v0: &lift-defaults
   normalize: true
@@ -11,8 +15,8 @@ SemGrasp/MANOLift-v0: &lift-defaults
   n_timesteps: !!float 5e6
   policy: 'MlpPolicy'
   n_steps: 512
-  batch_size: 256
-  n_epochs: 10
+  batch_size: 512
+  n_epochs: 5
   gamma: 0.99
   gae_lambda: 0.95
   learning_rate: !!float 3e-4
