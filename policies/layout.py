@@ -6,8 +6,9 @@
     DIR/vecnormalize.pkl       its VecNormalize statistics (SB3 pickle, rl-zoo3's name)
     DIR/policy.json            metadata: hand, env id, grasps, hyperparameters, timings
     DIR/config.yml             the hyperparameters used, in rl-zoo3's format
-    DIR/best/best_model.zip    model with the best mean evaluation reward so far
+    DIR/best/best_model.zip    model with the best held-out success so far (ties: reward)
     DIR/best/vecnormalize.pkl  its statistics
+    DIR/best/best.json         its timesteps, held-out success rate and mean reward
     DIR/checkpoints/rl_model_<N>_steps.zip, rl_model_vecnormalize_<N>_steps.pkl
     DIR/eval/evaluations.npz   EvalCallback log: timesteps, results, ep_lengths, successes
     DIR/tb/PPO_1/              TensorBoard event files
