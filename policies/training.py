@@ -77,7 +77,7 @@ def train(
     config: str | os.PathLike | None = None,
     overrides: Mapping[str, Any] | None = None,
     vec_env: str = "dummy",
-    eval_freq: int = 25_000,
+    eval_freq: int = 50_000,
     checkpoint_freq: int = 100_000,
     torch_threads: int = 1,
     progress_bar: bool = True,

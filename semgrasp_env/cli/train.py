@@ -84,8 +84,8 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--eval-freq",
         type=float,
-        default=25_000,
-        help="env steps between evaluations (default 25000; 0: none)",
+        default=50_000,
+        help="env steps between evaluations (default 50000; 0: none)",
     )
     parser.add_argument(
         "--checkpoint-freq",
