@@ -1,0 +1,159 @@
+"""Validated settings of the grasp synthesiser: :class:`SynthesisConfig`, :class:`EnergyWeights`."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from semgrasp_env.errors import SemGraspError
+
+__all__ = ["EnergyWeights", "SynthesisConfig", "SynthesisConfigError"]
+
+
+class SynthesisConfigError(SemGraspError):
+    """A synthesis setting is out of range."""
+
+
+def _positive(owner: str, name: str, value, *, allow_zero: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and math.isfinite(value)
+    ok = ok and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        need = "a non-negative" if allow_zero else "a positive"
+        raise SynthesisConfigError(f"{owner}.{name} must be {need} finite number, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class EnergyWeights:
+    """Weights of the synthesis energy's terms (all dimensionless; distances in mm).
+
+    Attributes:
+        contact: Attraction of each active finger's (and, for power grasps, the palm's)
+            nearest point to ``target_depth_m`` inside the surface (|mm|, smoothed L1).
+        penetration: Hand sample points deeper in the object than the tolerance (mm²).
+        object_in_hand: Object surface points inside the hand's capsules or palm hull
+            beyond the tolerance (mm²).
+        force_closure: Squared net contact force and torque of unit contact normals with
+            jointly optimised non-negative weights (the wrench the grasp cannot balance).
+        pad: Contacts on the back or sides of a finger instead of its pad.
+        self_collision: Overlap of capsules of different fingers (mm²).
+        pose_prior: Squared deviation from a relaxed grasping pose (rad², per-axis scaled).
+        gravity: Squared residual of carrying the object's weight along the palm normal
+            (the direction it hangs once the palm faces the table in the lift test) with
+            frictionless contact forces of jointly optimised magnitudes, force and torque.
+        wrap: Digit tips short of 10 mm past the centre of mass along the palm normal
+            (per 10 mm, per attracted digit): fingers that close around the object cage
+            it against the pull out of the palm.
+    """
+
+    contact: float = 1.0
+    penetration: float = 2.0
+    object_in_hand: float = 0.5
+    force_closure: float = 30.0
+    pad: float = 3.0
+    self_collision: float = 1.0
+    pose_prior: float = 4.0
+    gravity: float = 10.0
+    wrap: float = 3.0
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            _positive("EnergyWeights", field.name, getattr(self, field.name), allow_zero=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthesisConfig:
+    """Settings of :class:`~semgrasp_env.synthesis.GraspSynthesizer`.
+
+    Attributes:
+        batch: Candidates optimised together per round.
+        max_rounds: Rounds of ``batch`` candidates before giving up on reaching ``n``.
+        iterations: Adam steps per round.
+        lr_rotation: Step size of the wrist rotation (rad).
+        lr_translation: Step size of the wrist position (m).
+        lr_joints: Step size of the finger hinges (rad).
+        contact_threshold_m: A finger touches the object when its capsules are closer than
+            this (the seed's CapGrasp threshold, 3 mm).
+        max_penetration_m: Reject grasps that penetrate deeper than this.
+        min_fingers: Reject grasps with fewer fingers (thumb included) in contact.
+        require_thumb: Reject grasps whose thumb does not touch the object (no opposition).
+        target_depth_m: Finger contacts are pulled this far into the surface, so the
+            position controller of the simulated hand squeezes the object.
+        penetration_tolerance_m: Finger penetration below this depth costs nothing.
+        palm_penetration_tolerance_m: Palm penetration below this depth costs nothing (the
+            palm is pulled to touch, not press: pressing pushes the object out).
+        standoff_m: Initial palm distance from the object's convex hull (min, max), metres.
+        friction: Friction coefficient of the gravity-resistance check.
+        max_gravity_residual: Reject grasps whose contacts (friction cones of
+            ``friction``) balance less than this fraction of the gravity wrench short;
+            1 disables the check.
+        min_separation_rad: Smallest angle between the palm directions of two returned
+            grasps of one object (relaxed when too few grasps remain).
+        weights: Energy weights.
+    """
+
+    batch: int = 32
+    max_rounds: int = 6
+    iterations: int = 300
+    lr_rotation: float = 0.03
+    lr_translation: float = 0.002
+    lr_joints: float = 0.04
+    contact_threshold_m: float = 0.003
+    max_penetration_m: float = 0.005
+    min_fingers: int = 3
+    require_thumb: bool = True
+    target_depth_m: float = 0.002
+    penetration_tolerance_m: float = 0.0025
+    palm_penetration_tolerance_m: float = 0.0005
+    standoff_m: tuple[float, float] = (0.005, 0.02)
+    friction: float = 0.5
+    max_gravity_residual: float = 0.25
+    min_separation_rad: float = 0.5
+    weights: EnergyWeights = dataclasses.field(default_factory=EnergyWeights)
+
+    def __post_init__(self) -> None:
+        for name in ("batch", "max_rounds", "iterations", "min_fingers"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise SynthesisConfigError(
+                    f"SynthesisConfig.{name} must be a positive integer, got {value!r}"
+                )
+        if self.min_fingers > 5:
+            raise SynthesisConfigError(
+                f"SynthesisConfig.min_fingers must be at most 5, got {self.min_fingers}"
+            )
+        for name in (
+            "lr_rotation",
+            "lr_translation",
+            "lr_joints",
+            "contact_threshold_m",
+            "max_penetration_m",
+            "friction",
+        ):
+            _positive("SynthesisConfig", name, getattr(self, name))
+        for name in (
+            "target_depth_m",
+            "penetration_tolerance_m",
+            "palm_penetration_tolerance_m",
+            "min_separation_rad",
+        ):
+            _positive("SynthesisConfig", name, getattr(self, name), allow_zero=True)
+        if not 0.0 < self.max_gravity_residual <= 1.0:
+            raise SynthesisConfigError(
+                "SynthesisConfig.max_gravity_residual must lie in (0, 1], "
+                f"got {self.max_gravity_residual!r}"
+            )
+        lo, hi = self.standoff_m
+        if not (0 <= lo <= hi < 0.2):
+            raise SynthesisConfigError(
+                f"SynthesisConfig.standoff_m must be (min, max) with 0 <= min <= max < 0.2 m, "
+                f"got {self.standoff_m!r}"
+            )
+        if self.target_depth_m >= self.max_penetration_m:
+            raise SynthesisConfigError(
+                "SynthesisConfig.target_depth_m must be smaller than max_penetration_m "
+                f"({self.target_depth_m} >= {self.max_penetration_m})"
+            )
+        if not isinstance(self.weights, EnergyWeights):
+            raise SynthesisConfigError(
+                f"SynthesisConfig.weights must be an EnergyWeights, got {type(self.weights)}"
+            )

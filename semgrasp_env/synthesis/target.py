@@ -1,0 +1,176 @@
+"""What synthesis and annotation need to know about an object: a :class:`GraspTarget`."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+from numpy.typing import ArrayLike, NDArray
+
+from semgrasp_env.errors import AssetError
+from semgrasp_env.synthesis.sdf import MeshSDF, _check_mesh
+
+__all__ = ["GraspTarget", "PartLabeller", "load_target"]
+
+#: ``part_at(points (N, 3)) -> list of part names (or None)`` in the object frame.
+PartLabeller = Callable[[NDArray[np.float64]], Sequence["str | None"]]
+
+#: Spacing of the dense surface samples used for exact contact distances, metres.
+_SURFACE_SPACING_M = 0.0015
+
+
+@dataclasses.dataclass(eq=False)
+class GraspTarget:
+    """An object to grasp, in its canonical frame (metres).
+
+    Build it with :meth:`from_mesh`, :meth:`from_object` or :func:`load_target`.
+
+    Attributes:
+        name: The name written into grasps' ``object`` field (a bundled object name or an
+            absolute mesh path).
+        mesh: The object's triangle mesh (closed, outward normals).
+        sdf: Its signed distance field.
+        label: A short noun for instructions ("mug", "pen").
+        part_at: Optional part labeller (contact points -> part names).
+        center_of_mass: Centre of mass (3,), metres (the mesh's volume centroid when
+            watertight, else its bounding-box centre).
+        surface_points: Dense, roughly even surface samples (N, 3), metres.
+        surface_normals: Outward normals of the samples (N, 3).
+    """
+
+    name: str
+    mesh: trimesh.Trimesh
+    sdf: MeshSDF
+    label: str
+    part_at: PartLabeller | None = None
+    center_of_mass: NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.zeros(3))
+    surface_points: NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+    surface_normals: NDArray[np.float64] = dataclasses.field(
+        default_factory=lambda: np.zeros((0, 3))
+    )
+
+    @classmethod
+    def from_mesh(
+        cls,
+        mesh: trimesh.Trimesh,
+        name: str,
+        *,
+        label: str | None = None,
+        part_at: PartLabeller | None = None,
+        voxel_m: float = 0.002,
+        cache: bool = True,
+    ) -> GraspTarget:
+        """Build a target from a mesh.
+
+        Args:
+            mesh: The object's mesh in its canonical frame, metres.
+            name: The ``object`` value for grasps (a bundled name or a mesh path).
+            label: Noun for instructions; defaults to a cleaned-up ``name``.
+            part_at: Optional part labeller.
+            voxel_m: Signed-distance grid spacing, metres.
+            cache: Cache the signed-distance grid on disk.
+
+        Raises:
+            AssetError: The mesh is unusable (empty, not finite, not in metres).
+        """
+        _check_mesh(mesh)
+        sdf = MeshSDF(mesh, voxel_m=voxel_m, cache=cache)
+        if mesh.is_watertight and mesh.volume > 0:
+            com = np.asarray(mesh.center_mass, dtype=float)
+        else:
+            com = np.asarray(mesh.bounds.mean(axis=0), dtype=float)
+        pts, normals = _even_surface_samples(mesh, _SURFACE_SPACING_M)
+        return cls(
+            name=str(name),
+            mesh=mesh,
+            sdf=sdf,
+            label=label or _noun(str(name)),
+            part_at=part_at,
+            center_of_mass=com,
+            surface_points=pts,
+            surface_normals=normals,
+        )
+
+    @classmethod
+    def from_object(cls, asset: Any, **kwargs) -> GraspTarget:
+        """Build a target from a :class:`semgrasp_env.objects.ObjectAsset`.
+
+        Uses its ``name``, ``mesh``, ``category`` (as the instruction noun, when given) and
+        ``part_at`` (when the object has part labels).
+        """
+        part_at = getattr(asset, "part_at", None) if getattr(asset, "parts", None) else None
+        label = kwargs.pop("label", None) or _noun(str(asset.name))
+        return cls.from_mesh(asset.mesh, str(asset.name), label=label, part_at=part_at, **kwargs)
+
+    def parts(self, points: ArrayLike) -> list[str | None]:
+        """Part names at object-frame points (N, 3); all None without a labeller."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        if self.part_at is None or len(pts) == 0:
+            return [None] * len(pts)
+        labels = list(self.part_at(pts))
+        if len(labels) != len(pts):
+            raise AssetError(
+                f"the part labeller of {self.name!r} returned {len(labels)} labels for "
+                f"{len(pts)} points; it must return one label (or None) per point"
+            )
+        return [None if lab is None else str(lab) for lab in labels]
+
+
+def _noun(name: str) -> str:
+    stem = Path(name).stem if ("/" in name or "\\" in name or "." in name) else name
+    words = re.sub(r"[_\-]+", " ", stem).strip()
+    words = re.sub(r"\d+$", "", words).strip()
+    return words or "object"
+
+
+def _even_surface_samples(
+    mesh: trimesh.Trimesh, spacing: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Deterministic surface samples about ``spacing`` apart, with face normals."""
+    area = float(mesh.area)
+    count = int(min(400_000, max(2000, 4.0 * area / spacing**2)))
+    pts, face = trimesh.sample.sample_surface(mesh, count, seed=0)
+    _, keep = np.unique(np.floor(pts / spacing), axis=0, return_index=True)
+    keep = np.sort(keep)
+    return np.asarray(pts[keep], dtype=float), np.asarray(mesh.face_normals[face[keep]], dtype=float)
+
+
+def load_target(object_or_mesh: str | os.PathLike | trimesh.Trimesh, **kwargs) -> GraspTarget:
+    """Return the target for a bundled object name, a mesh path or a mesh.
+
+    Bundled/registered names go through :func:`semgrasp_env.objects.load_object` (when
+    that is available); mesh paths are read with trimesh and named by their absolute path.
+
+    Raises:
+        AssetError: Unknown object, unreadable or unusable mesh.
+    """
+    if isinstance(object_or_mesh, trimesh.Trimesh):
+        return GraspTarget.from_mesh(object_or_mesh, kwargs.pop("name", "object"), **kwargs)
+    from semgrasp_env.objects import is_mesh_path
+
+    value = os.fspath(object_or_mesh)
+    if is_mesh_path(value):
+        path = Path(value).expanduser()
+        if not path.is_file():
+            raise AssetError(f"mesh file {value!r} not found")
+        try:
+            mesh = trimesh.load(path, force="mesh")
+        except Exception as exc:  # trimesh raises many types for broken files
+            raise AssetError(f"cannot read mesh {value!r}: {exc}") from None
+        if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+            raise AssetError(f"{value!r} holds no triangle mesh")
+        return GraspTarget.from_mesh(mesh, str(path.resolve()), **kwargs)
+    try:
+        from semgrasp_env.objects import load_object
+    except ImportError:
+        raise AssetError(
+            f"object {value!r}: bundled objects are not available in this build; "
+            "give a mesh path instead"
+        ) from None
+    return GraspTarget.from_object(load_object(value), **kwargs)
