@@ -86,13 +86,18 @@ class SynthesisConfig:
         max_gravity_residual: Reject grasps whose contacts (friction cones of
             ``friction``) balance less than this fraction of the gravity wrench short;
             1 disables the check.
+        hold_test: Run the MuJoCo hold test (:class:`~semgrasp_env.synthesis.physics.
+            HoldTest`) on candidates when the target has collision hulls, and keep only
+            those that hold.
+        hold_seconds: Duration of the hold test with gravity, seconds.
+        hold_max_slide_m: Largest object slide in the palm frame that counts as held.
         min_separation_rad: Smallest angle between the palm directions of two returned
             grasps of one object (relaxed when too few grasps remain).
         weights: Energy weights.
     """
 
     batch: int = 32
-    max_rounds: int = 6
+    max_rounds: int = 8
     iterations: int = 300
     lr_rotation: float = 0.03
     lr_translation: float = 0.002
@@ -107,6 +112,9 @@ class SynthesisConfig:
     standoff_m: tuple[float, float] = (0.005, 0.02)
     friction: float = 0.5
     max_gravity_residual: float = 0.25
+    hold_test: bool = True
+    hold_seconds: float = 1.0
+    hold_max_slide_m: float = 0.02
     min_separation_rad: float = 0.5
     weights: EnergyWeights = dataclasses.field(default_factory=EnergyWeights)
 
@@ -128,6 +136,8 @@ class SynthesisConfig:
             "contact_threshold_m",
             "max_penetration_m",
             "friction",
+            "hold_seconds",
+            "hold_max_slide_m",
         ):
             _positive("SynthesisConfig", name, getattr(self, name))
         for name in (

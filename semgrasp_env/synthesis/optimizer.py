@@ -47,6 +47,7 @@ from semgrasp_env.mano.kinematics import keypoints as mano_keypoints
 from semgrasp_env.synthesis.config import SynthesisConfig
 from semgrasp_env.synthesis.contact import ContactAnalysis, analyze_contacts, gravity_residual
 from semgrasp_env.synthesis.hand import PALM, fk_torch, hand_geometry, rotvec_matrix
+from semgrasp_env.synthesis.physics import HoldTest
 from semgrasp_env.synthesis.target import GraspTarget
 
 __all__ = [
@@ -149,6 +150,8 @@ class CandidateReport(NamedTuple):
         fingers_in_contact: Fingers closer than the contact threshold.
         palm_contact: Whether the palm touches the object.
         gravity_residual: Unbalanced fraction of the gravity wrench (0 = held).
+        hold_slide_m: Largest object slide in the MuJoCo hold test, metres (NaN when the
+            test did not run: no collision hulls, or ``SynthesisConfig.hold_test`` off).
         analysis: Full contact analysis.
     """
 
@@ -157,6 +160,7 @@ class CandidateReport(NamedTuple):
     fingers_in_contact: tuple[str, ...]
     palm_contact: bool
     gravity_residual: float
+    hold_slide_m: float
     analysis: ContactAnalysis
 
 
@@ -230,7 +234,7 @@ class GraspSynthesizer:
         Raises:
             SynthesisError: Fewer than ``n`` grasps passed the checks within ``max_rounds``.
         """
-        if not isinstance(n, int) or n < 1:
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise SemGraspError(f"n must be a positive integer, got {n!r}")
         import torch
 
@@ -238,19 +242,29 @@ class GraspSynthesizer:
         cfg = self.config
         prefix = id_prefix or target.label.replace(" ", "_")
         rng = np.random.default_rng(seed)
+        hold = self._hold_test(target)
         accepted: list[tuple[float, dict, CandidateReport]] = []
+        tried = np.zeros(2)  # power, precision candidates
+        passed = np.zeros(2)
         candidates = 0
         with _torch_threads(1):
             torch.manual_seed(seed)
             hull_pts, hull_n = _hull_samples(target.mesh, rng)
             for _ in range(cfg.max_rounds):
-                init = self._close(target, self._initial(target, hull_pts, hull_n, rng))
+                # Sample styles by their pass rates so far (Laplace-smoothed).
+                rate = (passed + 1.0) / (tried + 2.0)
+                p_power = float(np.clip(rate[0] / rate.sum(), 0.2, 0.9))
+                init = self._initial(target, hull_pts, hull_n, rng, p_power=p_power)
+                init = self._close(target, init)
                 result = self._optimise(target, init)
                 candidates += cfg.batch
                 for k in range(cfg.batch):
+                    style = 0 if init["power"][k] else 1
+                    tried[style] += 1
                     params = {key: v[k] for key, v in result["params"].items()}
-                    report = self._check(target, params, float(result["energy"][k]))
+                    report = self._check(target, params, float(result["energy"][k]), hold)
                     if report is not None:
+                        passed[style] += 1
                         accepted.append((report.energy, params, report))
                 chosen = self._diverse(accepted, n)
                 if progress is not None:
@@ -280,8 +294,13 @@ class GraspSynthesizer:
             grasps, reports, candidates, len(accepted), time.perf_counter() - start
         )
 
+    def _hold_test(self, target: GraspTarget) -> HoldTest | None:
+        if not self.config.hold_test or target.hulls is None:
+            return None
+        return HoldTest(target.hulls, mass_kg=target.mass_kg, friction=target.friction)
+
     # -----------------------------------------------------------------------------------
-    def _initial(self, target: GraspTarget, hull_pts, hull_n, rng) -> dict:
+    def _initial(self, target: GraspTarget, hull_pts, hull_n, rng, p_power: float = 0.5) -> dict:
         """Initial hands: palm facing the object at random convex-hull points.
 
         Power candidates put the distal palm (below the middle knuckle) on the surface with
@@ -300,7 +319,7 @@ class GraspSynthesizer:
         # Half the candidates wrap their fingers around the object's long axis.
         aligned = rng.random(B) < 0.5
         roll_jitter = rng.normal(0.0, 15 * _DEG, B) + np.pi * (rng.random(B) < 0.5)
-        power = rng.random(B) < 0.5
+        power = rng.random(B) < p_power
         axis = _long_axis(target.mesh)
 
         q = np.where(power[:, None, None], _PRESHAPE_POWER, _PRESHAPE_PRECISION)
@@ -624,7 +643,9 @@ class GraspSynthesizer:
         }
 
     # -----------------------------------------------------------------------------------
-    def _check(self, target: GraspTarget, params: dict, energy: float) -> CandidateReport | None:
+    def _check(
+        self, target: GraspTarget, params: dict, energy: float, hold: HoldTest | None
+    ) -> CandidateReport | None:
         cfg = self.config
         a = analyze_contacts(
             target,
@@ -642,8 +663,21 @@ class GraspSynthesizer:
         residual = gravity_residual(a, target.center_of_mass, friction=cfg.friction)
         if residual > cfg.max_gravity_residual:
             return None
-        return CandidateReport(energy, a.penetration_m, fingers, "palm" in a.in_contact,
-                               residual, a)  # fmt: skip
+        slide = float("nan")
+        if hold is not None:
+            result = hold(
+                params["global_orient"],
+                params["transl"],
+                params["hand_pose"],
+                seconds=cfg.hold_seconds,
+                max_slide_m=cfg.hold_max_slide_m,
+            )
+            if not result.held:
+                return None
+            slide = result.max_slide_m
+        return CandidateReport(
+            energy, a.penetration_m, fingers, "palm" in a.in_contact, residual, slide, a
+        )
 
     def _diverse(self, accepted, n: int) -> list:
         """Greedy pick by energy, keeping palm directions/positions apart (then relaxing)."""

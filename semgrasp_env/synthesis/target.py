@@ -21,6 +21,10 @@ __all__ = ["GraspTarget", "PartLabeller", "load_target"]
 #: ``part_at(points (N, 3)) -> list of part names (or None)`` in the object frame.
 PartLabeller = Callable[[NDArray[np.float64]], Sequence["str | None"]]
 
+#: Object mass and friction when the object does not say (the lift protocol's defaults).
+DEFAULT_MASS_KG = 0.3
+DEFAULT_FRICTION = 0.5
+
 #: Spacing of the dense surface samples used for exact contact distances, metres.
 _SURFACE_SPACING_M = 0.0015
 
@@ -42,6 +46,10 @@ class GraspTarget:
             watertight, else its bounding-box centre).
         surface_points: Dense, roughly even surface samples (N, 3), metres.
         surface_normals: Outward normals of the samples (N, 3).
+        hulls: Convex pieces of the object's collision geometry (what MuJoCo collides), or
+            None when unknown (then the synthesiser skips its physics hold test).
+        mass_kg: Object mass (the lift protocol's default is 0.3 kg).
+        friction: Sliding friction coefficient of the object.
     """
 
     name: str
@@ -50,10 +58,15 @@ class GraspTarget:
     label: str
     part_at: PartLabeller | None = None
     center_of_mass: NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.zeros(3))
-    surface_points: NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+    surface_points: NDArray[np.float64] = dataclasses.field(
+        default_factory=lambda: np.zeros((0, 3))
+    )
     surface_normals: NDArray[np.float64] = dataclasses.field(
         default_factory=lambda: np.zeros((0, 3))
     )
+    hulls: list[trimesh.Trimesh] | None = None
+    mass_kg: float = DEFAULT_MASS_KG
+    friction: float = DEFAULT_FRICTION
 
     @classmethod
     def from_mesh(
@@ -63,6 +76,9 @@ class GraspTarget:
         *,
         label: str | None = None,
         part_at: PartLabeller | None = None,
+        hulls: list[trimesh.Trimesh] | None = None,
+        mass_kg: float = DEFAULT_MASS_KG,
+        friction: float = DEFAULT_FRICTION,
         voxel_m: float = 0.002,
         cache: bool = True,
     ) -> GraspTarget:
@@ -73,6 +89,10 @@ class GraspTarget:
             name: The ``object`` value for grasps (a bundled name or a mesh path).
             label: Noun for instructions; defaults to a cleaned-up ``name``.
             part_at: Optional part labeller.
+            hulls: Convex collision pieces; by default the mesh's convex hull when the mesh
+                is (nearly) convex, else None.
+            mass_kg: Object mass.
+            friction: Object sliding friction.
             voxel_m: Signed-distance grid spacing, metres.
             cache: Cache the signed-distance grid on disk.
 
@@ -86,6 +106,12 @@ class GraspTarget:
         else:
             com = np.asarray(mesh.bounds.mean(axis=0), dtype=float)
         pts, normals = _even_surface_samples(mesh, _SURFACE_SPACING_M)
+        if hulls is None and _nearly_convex(mesh):
+            hulls = [mesh.convex_hull]
+        if not (np.isfinite(mass_kg) and mass_kg > 0):
+            raise AssetError(f"object mass must be a positive number of kg, got {mass_kg!r}")
+        if not (np.isfinite(friction) and friction > 0):
+            raise AssetError(f"object friction must be a positive number, got {friction!r}")
         return cls(
             name=str(name),
             mesh=mesh,
@@ -95,6 +121,9 @@ class GraspTarget:
             center_of_mass=com,
             surface_points=pts,
             surface_normals=normals,
+            hulls=None if hulls is None else list(hulls),
+            mass_kg=float(mass_kg),
+            friction=float(friction),
         )
 
     @classmethod
@@ -120,6 +149,14 @@ class GraspTarget:
                 f"{len(pts)} points; it must return one label (or None) per point"
             )
         return [None if lab is None else str(lab) for lab in labels]
+
+
+def _nearly_convex(mesh: trimesh.Trimesh, tolerance: float = 0.03) -> bool:
+    """Whether a closed mesh fills its convex hull to within ``tolerance`` of its volume."""
+    if not mesh.is_watertight:
+        return False
+    hull = float(mesh.convex_hull.volume)
+    return hull > 0 and float(mesh.volume) >= (1.0 - tolerance) * hull
 
 
 def _noun(name: str) -> str:
