@@ -1,0 +1,114 @@
+"""Physics settings of the lift scenes, chosen by measurement.
+
+Runs the scripted controller over a grasp set under several MuJoCo settings and hand
+parameters and prints, per setting: lift success, median and 90th-percentile slide of the
+held objects, the share of "unstable" episodes and physics steps/s. Also checks the two
+sanity cases of the issue on the same grasps: with the wrist moved 5 cm off the reference
+(away from the object along the palm normal), lifts must fail.
+
+    .venv/bin/python benchmarks/physics_settings.py [--grasps FILE] [--limit N] [--hand mano]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import numpy as np
+
+from semgrasp_env import load_grasps
+from semgrasp_env.controllers import ScriptedGrasp
+from semgrasp_env.envs.mano_lift import MANOLiftEnv
+from semgrasp_env.envs.physics import PhysicsConfig
+from semgrasp_env.envs.shadow_lift import ShadowLiftEnv
+from semgrasp_env.mano.kinematics import palm_normal
+from semgrasp_env.mano.model import ManoHandConfig
+from semgrasp_env.paths import asset_path
+
+SETTINGS = {
+    "default": {},
+    "elliptic, impratio 10": {"physics": {"cone": "elliptic", "impratio": 10.0}},
+    "noslip 5": {"physics": {"noslip_iterations": 5}},
+    "condim 3": {"hand": {"condim": 3}},
+    "condim 6": {"hand": {"condim": 6}},
+    "finger kp 1": {"hand": {"finger_kp": 1.0}},
+    "finger kp 4": {"hand": {"finger_kp": 4.0, "finger_force": 3.0}},
+    "squeeze 0.1": {"squeeze": 0.1},
+    "squeeze 0.6": {"squeeze": 0.6},
+    "frame_skip 20": {"physics": {"frame_skip": 20}},
+}
+
+
+def backed_off(grasps, offset_m: float = 0.05):
+    """The same grasps with the wrist moved ``offset_m`` away from the object along the
+    negative palm normal (the fingers then close on air)."""
+    out = []
+    for g in grasps:
+        n = palm_normal(g.keypoints())
+        out.append(g.replace(id=f"{g.id}+off", transl=g.transl - offset_m * n))
+    return out
+
+
+def run(hand: str, grasps, setting: dict) -> dict:
+    physics = dataclasses.replace(PhysicsConfig(), **setting.get("physics", {}))
+    if hand == "mano":
+        config = dataclasses.replace(ManoHandConfig(), **setting.get("hand", {}))
+        env = MANOLiftEnv(grasps, physics=physics, hand_config=config)
+    else:
+        env = ShadowLiftEnv(grasps, physics=physics)
+    controller = ScriptedGrasp(env, squeeze=setting.get("squeeze", 0.3))
+    results, steps, t = [], 0, 0.0
+    for i in range(len(grasps)):
+        obs, _ = env.reset(seed=i, options={"grasp_index": i})
+        done = False
+        t0 = time.perf_counter()
+        while not done:
+            obs, _, terminated, truncated, info = env.step(controller(obs))
+            steps += 1
+            done = terminated or truncated
+        t += time.perf_counter() - t0
+        results.append(info)
+    env.close()
+    ok = np.array([r["is_success"] for r in results])
+    slides = np.array([r["max_slide_m"] for r in results])
+    held = slides[ok] if ok.any() else np.array([np.nan])
+    return {
+        "success": ok.mean(),
+        "slide_median_cm": 100 * np.median(held),
+        "slide_p90_cm": 100 * np.percentile(held, 90),
+        "unstable": np.mean([r["failure"] == "unstable" for r in results]),
+        "steps_per_s": steps * env.frame_skip / t,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--grasps", default=None, help="grasp file (default: bundled set)")
+    parser.add_argument("--limit", type=int, default=None, help="use the first N grasps")
+    parser.add_argument("--hand", choices=["mano", "shadow"], default="mano")
+    parser.add_argument("--only", nargs="*", help="setting names to run")
+    args = parser.parse_args()
+    path = args.grasps or asset_path("grasps", "default.npz")
+    grasps = load_grasps(path)[: args.limit]
+    print(f"{len(grasps)} grasps from {path}, hand {args.hand}")
+    print(
+        f"{'setting':<24} {'success':>8} {'slide med cm':>13} {'p90 cm':>7} "
+        f"{'unstable':>9} {'phys steps/s':>13}"
+    )
+    for name, setting in SETTINGS.items():
+        if args.only and name not in args.only:
+            continue
+        if args.hand == "shadow" and "hand" in setting:
+            continue
+        r = run(args.hand, grasps, setting)
+        print(
+            f"{name:<24} {100 * r['success']:7.1f}% {r['slide_median_cm']:13.2f} "
+            f"{r['slide_p90_cm']:7.2f} {100 * r['unstable']:8.1f}% {r['steps_per_s']:13.0f}"
+        )
+    r = run(args.hand, backed_off(grasps), {})
+    print(f"{'default, wrist +5 cm':<24} {100 * r['success']:7.1f}%   (must fail)")
+
+
+if __name__ == "__main__":
+    main()
