@@ -5,6 +5,7 @@ from __future__ import annotations
 import pickle
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from conftest import REPO
@@ -159,3 +160,42 @@ def test_bad_arguments_are_named():
         gym.make("SemGrasp/MANOLift-v0", grasps=grasps, render_mode="video")
     with pytest.raises(SemGraspError, match="at least one"):
         gym.make("SemGrasp/MANOLift-v0", grasps=[])
+
+
+def test_placement_turns_the_palm_down_with_1_mm_clearance():
+    from semgrasp_env.envs.placement import lowest_geom_z
+    from semgrasp_env.mano.kinematics import palm_normal
+
+    env = gym.make("SemGrasp/MANOLift-v0", grasps=str(GRASPS)).unwrapped
+    env.reset(seed=0)
+    scene, m, d = env._scene, env.model, env.data
+    d.qpos[scene.hand_qpos] = env._ref.qpos  # the hand at its reference
+    mujoco.mj_kinematics(m, d)
+    keypoints = d.site_xpos[scene.keypoint_sites]
+    np.testing.assert_allclose(palm_normal(keypoints), [0, 0, -1], atol=1e-9)
+    lowest = min(lowest_geom_z(m, d, scene.hand_geoms), lowest_geom_z(m, d, scene.object_geoms))
+    assert lowest == pytest.approx(0.001, abs=1e-6)  # the table top is at z = 0
+    # The goal keypoints, carried by the object, start on the hand-at-reference keypoints.
+    goal = env._goal_object @ d.xmat[scene.object_body].reshape(3, 3).T + d.xpos[scene.object_body]
+    np.testing.assert_allclose(goal, keypoints, atol=1e-9)
+    env.close()
+
+
+def test_dgrasp_protocol_drops_the_table_and_holds_the_wrist():
+    env = gym.make("SemGrasp/MANOLift-v0", grasps=str(GRASPS), protocol="dgrasp").unwrapped
+    controller = ScriptedGrasp(env)
+    obs, _ = env.reset(seed=0)
+    wrist_z = []
+    phases = set()
+    done = False
+    while not done:
+        obs, _, done, _, info = env.step(controller(obs))
+        phases.add(info["phase"])
+        wrist_z.append(env.data.qpos[env._scene.hand_qpos[2]])
+    assert "drop" in phases or info["failure"] is not None
+    if "drop" in phases:
+        assert env.data.mocap_pos[env._scene.table_mocap, 2] < 0  # the table went down
+        assert info["reward_lift"] == 0.0
+    assert np.ptp(wrist_z[30:]) < 0.02  # the wrist does not lift in this protocol
+    assert info["failure"] in (None, "dropped", "slid", "touched table", "unstable")
+    env.close()
