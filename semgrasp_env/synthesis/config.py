@@ -40,9 +40,10 @@ class EnergyWeights:
         gravity: Squared residual of carrying the object's weight along the palm normal
             (the direction it hangs once the palm faces the table in the lift test) with
             frictionless contact forces of jointly optimised magnitudes, force and torque.
-        wrap: Digit tips short of 10 mm past the centre of mass along the palm normal
-            (per 10 mm, per attracted digit): fingers that close around the object cage
-            it against the pull out of the palm.
+        cage: Per attracted digit, how far (per 10 mm) it falls short of digging 5 mm into
+            the object were the object to move 5-20 mm out of the palm along the palm
+            normal: digits that would block that motion cage the object against the pull
+            it feels in the lift test (palm down), where friction alone slowly creeps.
     """
 
     contact: float = 1.0
@@ -53,7 +54,7 @@ class EnergyWeights:
     self_collision: float = 1.0
     pose_prior: float = 4.0
     gravity: float = 10.0
-    wrap: float = 3.0
+    cage: float = 3.0
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
@@ -81,14 +82,22 @@ class SynthesisConfig:
         penetration_tolerance_m: Finger penetration below this depth costs nothing.
         palm_penetration_tolerance_m: Palm penetration below this depth costs nothing (the
             palm is pulled to touch, not press: pressing pushes the object out).
-        standoff_m: Initial palm distance from the object's convex hull (min, max), metres.
         friction: Friction coefficient of the gravity-resistance check.
         max_gravity_residual: Reject grasps whose contacts (friction cones of
             ``friction``) balance less than this fraction of the gravity wrench short;
             1 disables the check.
-        hold_test: Run the MuJoCo hold test (:class:`~semgrasp_env.synthesis.physics.
-            HoldTest`) on candidates when the target has collision hulls, and keep only
-            those that hold.
+        physics_check: Physics filter of candidates: "lift" runs the MANO lift
+            environment's scripted lift (objects it can load: bundled, registered or mesh
+            files) and falls back to "hold" for other targets; "hold" runs
+            :class:`~semgrasp_env.synthesis.physics.HoldTest` (targets with collision
+            hulls); "none" keeps geometric checks only.
+        lift_cone: Friction cone of the lift check's MuJoCo scene ("elliptic" or
+            "pyramidal").
+        lift_impratio: Frictional-to-normal impedance ratio of the lift check's scene.
+            Elliptic cones with impratio 10 are MuJoCo's advice for grasping: with the
+            soft pyramidal default (impratio 1) friction creeps, so objects held by
+            friction slide out of any hand within the 2 s of lift and hold. None of the
+            other lift settings change (the environment's ``PhysicsConfig`` defaults).
         hold_seconds: Duration of the hold test with gravity, seconds.
         hold_max_slide_m: Largest object slide in the palm frame that counts as held.
         min_separation_rad: Smallest angle between the palm directions of two returned
@@ -106,13 +115,14 @@ class SynthesisConfig:
     max_penetration_m: float = 0.005
     min_fingers: int = 3
     require_thumb: bool = True
-    target_depth_m: float = 0.002
-    penetration_tolerance_m: float = 0.0025
+    target_depth_m: float = 0.0035
+    penetration_tolerance_m: float = 0.004
     palm_penetration_tolerance_m: float = 0.0005
-    standoff_m: tuple[float, float] = (0.005, 0.02)
     friction: float = 0.5
     max_gravity_residual: float = 0.25
-    hold_test: bool = True
+    physics_check: str = "lift"
+    lift_cone: str = "elliptic"
+    lift_impratio: float = 10.0
     hold_seconds: float = 1.0
     hold_max_slide_m: float = 0.02
     min_separation_rad: float = 0.5
@@ -147,16 +157,24 @@ class SynthesisConfig:
             "min_separation_rad",
         ):
             _positive("SynthesisConfig", name, getattr(self, name), allow_zero=True)
+        if self.physics_check not in ("lift", "hold", "none"):
+            raise SynthesisConfigError(
+                "SynthesisConfig.physics_check must be 'lift', 'hold' or 'none', "
+                f"got {self.physics_check!r}"
+            )
+        if self.lift_cone not in ("elliptic", "pyramidal"):
+            raise SynthesisConfigError(
+                f"SynthesisConfig.lift_cone must be 'elliptic' or 'pyramidal', got "
+                f"{self.lift_cone!r}"
+            )
+        if not (isinstance(self.lift_impratio, (int, float)) and self.lift_impratio >= 1):
+            raise SynthesisConfigError(
+                f"SynthesisConfig.lift_impratio must be >= 1, got {self.lift_impratio!r}"
+            )
         if not 0.0 < self.max_gravity_residual <= 1.0:
             raise SynthesisConfigError(
                 "SynthesisConfig.max_gravity_residual must lie in (0, 1], "
                 f"got {self.max_gravity_residual!r}"
-            )
-        lo, hi = self.standoff_m
-        if not (0 <= lo <= hi < 0.2):
-            raise SynthesisConfigError(
-                f"SynthesisConfig.standoff_m must be (min, max) with 0 <= min <= max < 0.2 m, "
-                f"got {self.standoff_m!r}"
             )
         if self.target_depth_m >= self.max_penetration_m:
             raise SynthesisConfigError(

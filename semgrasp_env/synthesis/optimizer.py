@@ -1,30 +1,50 @@
 """Optimisation-based grasp synthesis for the MANO-like hand (torch, CPU).
 
-Each round places ``batch`` candidate hands around the object — palm facing the object at
-points spread over its convex hull, random roll, fingers half open, precision or power
-style — and runs Adam on the wrist rotation, wrist position and the 45 finger hinge angles
-(projected into the MuJoCo joint ranges after every step) to minimise
+Each round of ``batch`` candidates runs three stages:
 
-    E = w_contact · Σ_g a_g · |d_g + depth|                 (contact attraction)
-      + w_penetration · Σ_p relu(-(sdf(p) - r_p) - tol)²   (hand in object)
-      + w_object_in_hand · Σ_x relu(-h(x) - tol)²          (object in hand)
-      + w_force_closure · (|Σ λ_g n_g|² + |Σ λ_g (c_g - com) × n_g / L|²)
-      + w_pad · Σ_g s_g · relu(n_g · pad_g + 0.5)²          (touch with the pads)
-      + w_self_collision · Σ overlap(finger capsules)²
-      + w_pose_prior · Σ W ⊙ (q - q_relaxed)²
-      + w_wrap · relu(0.5 - Σ_g s_g · relu(n_g · palm_normal))
+1. Placement (:meth:`GraspSynthesizer._initial`): palm facing the object at random points
+   of its convex hull (approach tilted up to 20 deg), 8 cm out; roll random or with the
+   fingers across the object's long axis; a power pre-shape (flat fingers, thumb back:
+   the palm touches first) or a precision one (digits curled towards each other).
+2. Approach and close (:meth:`GraspSynthesizer._close`, GraspIt-style auto-grasp): slide
+   along the palm normal until the first touch, then flex every digit along a closing
+   synergy; a phalanx that presses ``target_depth_m`` into the object stops the hinges
+   proximal to it, the distal ones go on, so digits wrap around the object.
+3. Refinement (:meth:`GraspSynthesizer._optimise`): Adam on the wrist rotation and
+   position and the 45 finger hinges (projected into the MuJoCo joint ranges after each
+   step), minimising (distances in mm)
 
-with d_g the soft-min signed distance of contact group g (thumb..pinky, palm) to the
-object (distances in mm), a_g its attraction weight (the style: which fingers and whether
-the palm should touch), s_g its soft contact indicator, n_g the object normal at its
-nearest point c_g, λ_g jointly optimised contact-force weights (softmax), h(x) the hand's
-signed distance at object surface samples, p hand axis/palm samples of radius r_p.
+       E = w_contact        · Σ_g a_g · sqrt((d_g + depth_g)² + 1)      contact attraction
+         + w_penetration    · Σ_p relu(-(sdf(p) - r_p) - tol_p)²         hand in object
+         + w_object_in_hand · Σ_x relu(-h(x) - tol)²                     object in hand
+         + w_force_closure  · |Σ_i λ_i n_i|² + |Σ_i λ_i (c_i - com) × n_i / L|²
+         + w_gravity        · |Σ_i μ_i n_i - n_palm|² + |Σ_i μ_i (c_i - com) × n_i / L|²
+         + w_cage           · Σ_digits a_g · relu(5 - dig_g) / 10
+         + w_pad            · Σ_i s_i · relu(n_i · pad_i + 0.5)²
+         + w_self_collision · Σ overlap(capsules of different digits)²
+         + w_pose_prior     · Σ W ⊙ (q - q_relaxed)²
+
+   with g the contact groups (thumb..pinky: their middle and distal phalanges; palm),
+   d_g their soft-min signed distance to the object, a_g the style's attraction weights,
+   depth_g the press depth (``target_depth_m`` for digits so the position-controlled hand
+   squeezes, 0 for the palm, which would push the object out); p the hand's axis and palm
+   samples (capsule radius r_p, tolerance ``penetration_tolerance_m``, palm
+   ``palm_penetration_tolerance_m``); x object surface samples and h the hand's signed
+   distance there (capsules and palm hull); i the 16 contact sites (each capsule's and
+   the palm's nearest sample c_i, object normal n_i from the distance field, soft contact
+   indicator s_i); λ (softmax) and μ (softplus) jointly optimised force weights; dig_g how
+   deep digit g would dig into the object if it moved 5, 10 or 20 mm along the palm
+   normal, out of the palm (the direction it hangs in the lift test, palm down): digits
+   that would block it cage the object; pad_i the pad direction of site i's phalanx.
 
 Candidates are then measured exactly (:func:`~semgrasp_env.synthesis.contact.
 analyze_contacts`) and kept when they penetrate at most ``max_penetration_m``, touch with
-at least ``min_fingers`` fingers including the thumb, and their contacts can hold the
-object against gravity along the palm normal (friction-cone wrench test). Kept grasps are
-chosen by energy with a minimum spread of palm directions/positions.
+at least ``min_fingers`` fingers including the thumb, their contacts can balance gravity
+along the palm normal in friction cones, and they pass the physics check
+(``SynthesisConfig.physics_check``: the MANO lift environment's scripted lift, or the
+:class:`~semgrasp_env.synthesis.physics.HoldTest`). Later rounds draw the power/precision
+styles by their pass rates so far. Kept grasps are chosen by energy with a minimum spread
+of palm directions and positions.
 """
 
 from __future__ import annotations
@@ -47,6 +67,7 @@ from semgrasp_env.mano.kinematics import keypoints as mano_keypoints
 from semgrasp_env.synthesis.config import SynthesisConfig
 from semgrasp_env.synthesis.contact import ContactAnalysis, analyze_contacts, gravity_residual
 from semgrasp_env.synthesis.hand import PALM, fk_torch, hand_geometry, rotvec_matrix
+from semgrasp_env.synthesis.lift_check import LiftCheck
 from semgrasp_env.synthesis.physics import HoldTest
 from semgrasp_env.synthesis.target import GraspTarget
 
@@ -150,8 +171,10 @@ class CandidateReport(NamedTuple):
         fingers_in_contact: Fingers closer than the contact threshold.
         palm_contact: Whether the palm touches the object.
         gravity_residual: Unbalanced fraction of the gravity wrench (0 = held).
-        hold_slide_m: Largest object slide in the MuJoCo hold test, metres (NaN when the
-            test did not run: no collision hulls, or ``SynthesisConfig.hold_test`` off).
+        physics: The physics check it passed: "lift" (the MANO lift env's scripted lift),
+            "hold" (:class:`~semgrasp_env.synthesis.physics.HoldTest`) or "none".
+        physics_slide_m: Largest object slide relative to the hand in that check, metres
+            (NaN for "none").
         analysis: Full contact analysis.
     """
 
@@ -160,7 +183,8 @@ class CandidateReport(NamedTuple):
     fingers_in_contact: tuple[str, ...]
     palm_contact: bool
     gravity_residual: float
-    hold_slide_m: float
+    physics: str
+    physics_slide_m: float
     analysis: ContactAnalysis
 
 
@@ -257,15 +281,17 @@ class GraspSynthesizer:
                 init = self._initial(target, hull_pts, hull_n, rng, p_power=p_power)
                 init = self._close(target, init)
                 result = self._optimise(target, init)
-                candidates += cfg.batch
+                kept = []
                 for k in range(cfg.batch):
-                    style = 0 if init["power"][k] else 1
-                    tried[style] += 1
                     params = {key: v[k] for key, v in result["params"].items()}
-                    report = self._check(target, params, float(result["energy"][k]), hold)
+                    report = self._check(target, params, float(result["energy"][k]))
                     if report is not None:
-                        passed[style] += 1
-                        accepted.append((report.energy, params, report))
+                        kept.append((k, params, report))
+                for k, params, report in self._physics(target, kept, hold, candidates):
+                    passed[0 if init["power"][k] else 1] += 1
+                    accepted.append((report.energy, params, report))
+                tried += [np.sum(init["power"]), np.sum(~init["power"])]
+                candidates += cfg.batch
                 chosen = self._diverse(accepted, n)
                 if progress is not None:
                     progress(min(len(chosen), n), n)
@@ -295,9 +321,49 @@ class GraspSynthesizer:
         )
 
     def _hold_test(self, target: GraspTarget) -> HoldTest | None:
-        if not self.config.hold_test or target.hulls is None:
+        check = self.config.physics_check
+        if check == "none" or target.hulls is None:
+            return None
+        if check == "lift" and target.in_registry:
             return None
         return HoldTest(target.hulls, mass_kg=target.mass_kg, friction=target.friction)
+
+    def _physics(self, target: GraspTarget, kept: list, hold: HoldTest | None, offset: int):
+        """Keep the candidates that pass the physics check (lift, hold or none)."""
+        cfg = self.config
+        if not kept:
+            return []
+        if cfg.physics_check == "lift" and target.in_registry:
+            grasps = [
+                ReferenceGrasp(id=f"candidate-{offset + k}", object=target.name, **params)
+                for k, params, _ in kept
+            ]
+            from semgrasp_env.envs.physics import PhysicsConfig
+
+            physics = PhysicsConfig(cone=cfg.lift_cone, impratio=cfg.lift_impratio)
+            check = LiftCheck(seed=offset, object_mass=target.mass_kg, physics=physics)
+            outcomes = check(grasps)
+            return [
+                (k, params, report._replace(physics="lift", physics_slide_m=o.max_slide_m))
+                for (k, params, report), o in zip(kept, outcomes, strict=True)
+                if o.success
+            ]
+        if hold is None:
+            return kept
+        out = []
+        for k, params, report in kept:
+            result = hold(
+                params["global_orient"],
+                params["transl"],
+                params["hand_pose"],
+                seconds=cfg.hold_seconds,
+                max_slide_m=cfg.hold_max_slide_m,
+            )
+            if result.held:
+                out.append(
+                    (k, params, report._replace(physics="hold", physics_slide_m=result.max_slide_m))
+                )
+        return out
 
     # -----------------------------------------------------------------------------------
     def _initial(self, target: GraspTarget, hull_pts, hull_n, rng, p_power: float = 0.5) -> dict:
@@ -497,13 +563,10 @@ class GraspSynthesizer:
             rot, pos = fk_torch(R0, wrist, q)
             P = pos[:, sb] + torch.einsum("bpij,pj->bpi", rot[:, sb], local)
             sd = target.sdf.torch(P) - radius  # (B, P)
-            d_g, idx_g = [], []
-            for m in pull:
-                x = sd[:, m] * mm
-                d_g.append(-0.25 * torch.logsumexp(-x / 0.25, dim=1))
-                idx_g.append(m[torch.argmin(x.detach(), dim=1)])
-            d = torch.stack(d_g, dim=1)  # (B, 6) in mm
-            idx = torch.stack(idx_g, dim=1)  # (B, 6)
+            # Soft minimum (0.25 mm temperature) of each group's signed distance, mm.
+            d = torch.stack(
+                [-0.25 * torch.logsumexp(-sd[:, m] * mm / 0.25, dim=1) for m in pull], dim=1
+            )  # (B, 6)
             e_contact = torch.sum(attract * torch.sqrt((d + depth_g) ** 2 + 1.0), dim=1)
             e_pen = torch.sum(torch.relu(-sd * mm - tol_p) ** 2, dim=1)
 
@@ -518,9 +581,7 @@ class GraspSynthesizer:
             rel = obj_pts[ni] - a_
             t = torch.clamp(torch.sum(rel * ab_, -1) / torch.sum(ab_ * ab_, -1), 0.0, 1.0)
             seg = torch.linalg.norm(rel - t[:, None] * ab_, dim=-1) - cr[si]
-            e_obj = torch.zeros(B, dtype=dt).index_add(
-                0, bi, torch.relu(-seg * mm - tol * mm) ** 2
-            )
+            e_obj = torch.zeros(B, dtype=dt).index_add(0, bi, torch.relu(-seg * mm - tol * mm) ** 2)
             with torch.no_grad():
                 palm_c = wrist + torch.einsum("bij,j->bi", R0, palm_c_local)
                 bi, ni = torch.nonzero(
@@ -571,7 +632,7 @@ class GraspSynthesizer:
             block = torch.stack(
                 [dig[:, finger_group == g].amax(1) for g in range(5)], dim=1
             )  # (B, 5)
-            e_wrap = torch.sum(attract[:, :5] * torch.relu(_CAGE_GOAL_MM - block), 1) / 10.0
+            e_cage = torch.sum(attract[:, :5] * torch.relu(_CAGE_GOAL_MM - block), 1) / 10.0
 
             pad_dir = torch.einsum("bgij,gj->bgi", rot[:, site_body], site_pad)
             e_pad = torch.sum(s * torch.relu(torch.sum(n * pad_dir, -1) + 0.5) ** 2, dim=1)
@@ -593,7 +654,7 @@ class GraspSynthesizer:
                 "self_collision": e_self,
                 "pose_prior": e_prior,
                 "gravity": e_grav,
-                "wrap": e_wrap,
+                "cage": e_cage,
             }
             # Early on, contact attraction dominates; collision terms ramp up.
             ramp = min(1.0, 0.2 + step_frac * 1.6)
@@ -605,7 +666,7 @@ class GraspSynthesizer:
                 + w.self_collision * e_self
                 + w.pose_prior * e_prior
                 + w.gravity * e_grav
-                + w.wrap * e_wrap
+                + w.cage * e_cage
             )
             return total, terms
 
@@ -643,9 +704,8 @@ class GraspSynthesizer:
         }
 
     # -----------------------------------------------------------------------------------
-    def _check(
-        self, target: GraspTarget, params: dict, energy: float, hold: HoldTest | None
-    ) -> CandidateReport | None:
+    def _check(self, target: GraspTarget, params: dict, energy: float) -> CandidateReport | None:
+        """Geometric acceptance: penetration, fingers in contact, gravity wrench."""
         cfg = self.config
         a = analyze_contacts(
             target,
@@ -663,21 +723,10 @@ class GraspSynthesizer:
         residual = gravity_residual(a, target.center_of_mass, friction=cfg.friction)
         if residual > cfg.max_gravity_residual:
             return None
-        slide = float("nan")
-        if hold is not None:
-            result = hold(
-                params["global_orient"],
-                params["transl"],
-                params["hand_pose"],
-                seconds=cfg.hold_seconds,
-                max_slide_m=cfg.hold_max_slide_m,
-            )
-            if not result.held:
-                return None
-            slide = result.max_slide_m
         return CandidateReport(
-            energy, a.penetration_m, fingers, "palm" in a.in_contact, residual, slide, a
-        )
+            energy, a.penetration_m, fingers, "palm" in a.in_contact, residual, "none",
+            float("nan"), a,
+        )  # fmt: skip
 
     def _diverse(self, accepted, n: int) -> list:
         """Greedy pick by energy, keeping palm directions/positions apart (then relaxing)."""
@@ -719,17 +768,6 @@ def _long_axis(mesh: trimesh.Trimesh) -> NDArray:
     v = v - v.mean(axis=0)
     _, _, vt = np.linalg.svd(v, full_matrices=False)
     return vt[0]
-
-
-def _farthest(points: NDArray, k: int, rng) -> NDArray[np.int64]:
-    first = int(rng.integers(len(points)))
-    chosen = [first]
-    d = np.linalg.norm(points - points[first], axis=1)
-    for _ in range(k - 1):
-        nxt = int(np.argmax(d))
-        chosen.append(nxt)
-        d = np.minimum(d, np.linalg.norm(points - points[nxt], axis=1))
-    return np.array(chosen)
 
 
 def _perpendicular(n: NDArray) -> NDArray:

@@ -139,7 +139,7 @@ class HoldTest:
         d.ctrl[:] = np.where(self._limited, np.clip(q, self._lo, self._hi), q)
         normal = palm_normal(keypoints(global_orient, transl, hand_pose))
         m.opt.gravity[:] = 0.0
-        for _ in range(int(round(close_s / m.opt.timestep))):
+        for _ in range(round(close_s / m.opt.timestep)):
             d.qpos[51:58] = obj0
             d.qvel[51:57] = 0.0
             mujoco.mj_step(m, d)
@@ -148,7 +148,7 @@ class HoldTest:
         mujoco.mj_forward(m, d)
         start = self._relative()
         worst = 0.0
-        steps = int(round(settle_s / m.opt.timestep)), int(round(seconds / m.opt.timestep))
+        steps = round(settle_s / m.opt.timestep), round(seconds / m.opt.timestep)
         for phase, n_steps in enumerate(steps):
             m.opt.gravity[:] = 0.0 if phase == 0 else _GRAVITY * normal
             for _ in range(n_steps):

@@ -34,7 +34,7 @@ _CACHE_VERSION = 1
 _CANDIDATES = 8
 #: Coarse grid step (in voxels) and the band around the surface (metres) computed exactly.
 _COARSE_STEP = 4
-_EXACT_BAND_M = 0.012
+_EXACT_BAND_M = 0.008
 
 
 class ClosestPoints(NamedTuple):
@@ -229,7 +229,7 @@ class MeshSDF:
         voxel = float(voxel_m)
         while np.prod(np.ceil((hi - lo) / voxel) + 1) > max_cells:
             voxel *= 1.1
-        shape = (np.ceil((hi - lo) / voxel).astype(int) + 1)
+        shape = np.ceil((hi - lo) / voxel).astype(int) + 1
         self.origin = lo
         self.voxel = voxel
         self.shape = tuple(int(s) for s in shape)
@@ -267,9 +267,9 @@ class MeshSDF:
                 for dz in (0, 1):
                     wz = t[:, 2] if dz else 1 - t[:, 2]
                     dist += wx * wy * wz * coarse[i0[:, 0] + dx, i0[:, 1] + dy, i0[:, 2] + dz]
-        # Exact values within the band (the coarse value is 1-Lipschitz-accurate to within
-        # the coarse cell diagonal, so the band is widened by it).
-        band = _EXACT_BAND_M + np.sqrt(3.0) * self.voxel * step
+        # Exact values within the band, widened by the interpolation error of the coarse
+        # grid (at most half a coarse cell diagonal for a 1-Lipschitz distance).
+        band = _EXACT_BAND_M + 0.5 * np.sqrt(3.0) * self.voxel * step
         near = np.abs(dist) < band
         dist[near] = self.surface.closest(pts[near]).distance
         return dist.reshape(self.shape)

@@ -50,6 +50,9 @@ class GraspTarget:
             None when unknown (then the synthesiser skips its physics hold test).
         mass_kg: Object mass (the lift protocol's default is 0.3 kg).
         friction: Sliding friction coefficient of the object.
+        in_registry: Whether ``name`` is something :func:`semgrasp_env.objects.load_object`
+            loads (a bundled/registered name or a mesh file), so the lift environment can
+            simulate grasps of it.
     """
 
     name: str
@@ -67,6 +70,7 @@ class GraspTarget:
     hulls: list[trimesh.Trimesh] | None = None
     mass_kg: float = DEFAULT_MASS_KG
     friction: float = DEFAULT_FRICTION
+    in_registry: bool = False
 
     @classmethod
     def from_mesh(
@@ -127,15 +131,36 @@ class GraspTarget:
         )
 
     @classmethod
-    def from_object(cls, asset: Any, **kwargs) -> GraspTarget:
+    def from_object(cls, asset: Any, *, name: str | None = None, **kwargs) -> GraspTarget:
         """Build a target from a :class:`semgrasp_env.objects.ObjectAsset`.
 
-        Uses its ``name``, ``mesh``, ``category`` (as the instruction noun, when given) and
-        ``part_at`` (when the object has part labels).
+        Uses its mesh, convex hulls (the simulator's collision geometry), mass, sliding
+        friction, category (the instruction noun) and ``part_at`` (for objects with
+        parts). The result is marked ``in_registry`` (grasps of it can be simulated).
+
+        Args:
+            asset: The object.
+            name: The ``object`` value written into grasps; default ``asset.name``.
+            **kwargs: Passed to :meth:`from_mesh` (e.g. ``voxel_m``, ``label``).
         """
-        part_at = getattr(asset, "part_at", None) if getattr(asset, "parts", None) else None
-        label = kwargs.pop("label", None) or _noun(str(asset.name))
-        return cls.from_mesh(asset.mesh, str(asset.name), label=label, part_at=part_at, **kwargs)
+        category = str(getattr(asset, "category", "") or "")
+        label = kwargs.pop("label", None) or (
+            category if category and category != "object" else _noun(str(asset.name))
+        )
+        part_at = asset.part_at if getattr(asset, "parts", None) else None
+        friction = np.atleast_1d(np.asarray(asset.friction, dtype=float))[0]
+        target = cls.from_mesh(
+            asset.mesh,
+            str(name or asset.name),
+            label=label,
+            part_at=part_at,
+            hulls=list(asset.hulls),
+            mass_kg=float(asset.mass),
+            friction=float(friction),
+            **kwargs,
+        )
+        target.in_registry = True
+        return target
 
     def parts(self, points: ArrayLike) -> list[str | None]:
         """Part names at object-frame points (N, 3); all None without a labeller."""
@@ -175,39 +200,34 @@ def _even_surface_samples(
     pts, face = trimesh.sample.sample_surface(mesh, count, seed=0)
     _, keep = np.unique(np.floor(pts / spacing), axis=0, return_index=True)
     keep = np.sort(keep)
-    return np.asarray(pts[keep], dtype=float), np.asarray(mesh.face_normals[face[keep]], dtype=float)
+    normals = np.asarray(mesh.face_normals[face[keep]], dtype=float)
+    return np.asarray(pts[keep], dtype=float), normals
 
 
 def load_target(object_or_mesh: str | os.PathLike | trimesh.Trimesh, **kwargs) -> GraspTarget:
-    """Return the target for a bundled object name, a mesh path or a mesh.
+    """Return the target for a bundled/registered object name, a mesh path or a mesh.
 
-    Bundled/registered names go through :func:`semgrasp_env.objects.load_object` (when
-    that is available); mesh paths are read with trimesh and named by their absolute path.
+    Names and mesh files go through :func:`semgrasp_env.objects.load_object` (mesh files
+    get CoACD hulls, cached); grasps of mesh files name the file by its absolute path.
+
+    Args:
+        object_or_mesh: Object name, mesh file path, or a ``trimesh.Trimesh``.
+        **kwargs: ``mass`` (kg) for :func:`~semgrasp_env.objects.load_object`; the rest
+            for :meth:`GraspTarget.from_mesh`.
 
     Raises:
         AssetError: Unknown object, unreadable or unusable mesh.
     """
     if isinstance(object_or_mesh, trimesh.Trimesh):
         return GraspTarget.from_mesh(object_or_mesh, kwargs.pop("name", "object"), **kwargs)
-    from semgrasp_env.objects import is_mesh_path
+    from semgrasp_env.objects import is_mesh_path, load_object
 
     value = os.fspath(object_or_mesh)
+    load_kw = {"mass": kwargs.pop("mass")} if "mass" in kwargs else {}
     if is_mesh_path(value):
         path = Path(value).expanduser()
         if not path.is_file():
             raise AssetError(f"mesh file {value!r} not found")
-        try:
-            mesh = trimesh.load(path, force="mesh")
-        except Exception as exc:  # trimesh raises many types for broken files
-            raise AssetError(f"cannot read mesh {value!r}: {exc}") from None
-        if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-            raise AssetError(f"{value!r} holds no triangle mesh")
-        return GraspTarget.from_mesh(mesh, str(path.resolve()), **kwargs)
-    try:
-        from semgrasp_env.objects import load_object
-    except ImportError:
-        raise AssetError(
-            f"object {value!r}: bundled objects are not available in this build; "
-            "give a mesh path instead"
-        ) from None
-    return GraspTarget.from_object(load_object(value), **kwargs)
+        asset = load_object(str(path.resolve()), **load_kw)
+        return GraspTarget.from_object(asset, name=str(path.resolve()), **kwargs)
+    return GraspTarget.from_object(load_object(value, **load_kw), **kwargs)
