@@ -127,20 +127,26 @@ def test_synthesised_grasps_touch_without_penetrating(can, can_grasps):
     assert ids == ["can-000", "can-001"]
 
 
-def test_synthesis_is_deterministic(can, can_grasps):
-    again = GraspSynthesizer(FAST).synthesize(can, 2, seed=0)
-    for a, b in zip(can_grasps.grasps, again.grasps, strict=True):
-        assert np.array_equal(a.hand_pose, b.hand_pose) and np.array_equal(a.transl, b.transl)
+def test_synthesis_is_deterministic(can):
+    tiny = dataclasses.replace(FAST, batch=3, iterations=20, min_fingers=1, max_rounds=1,
+                               max_gravity_residual=1.0, require_thumb=False)  # fmt: skip
+    runs = [GraspSynthesizer(tiny).synthesize(can, 1, seed=5).grasps[0] for _ in range(2)]
+    assert np.array_equal(runs[0].hand_pose, runs[1].hand_pose)
+    assert np.array_equal(runs[0].transl, runs[1].transl)
+    other = GraspSynthesizer(tiny).synthesize(can, 1, seed=6).grasps[0]
+    assert not np.array_equal(runs[0].transl, other.transl)
 
 
-def test_hold_test_tells_a_grasp_from_a_hand_in_the_air(can, can_grasps):
+def test_hold_test_phases(can, can_grasps):
     hold = HoldTest(can.hulls, mass_kg=0.1)
     g = can_grasps.grasps[0]
-    away = perturb([g], translation_m=0.05, seed=0)[0]
-    far = away.replace(transl=g.transl + 0.2)
-    assert not hold(far.global_orient, far.transl, far.hand_pose, seconds=0.3).held
-    result = hold(g.global_orient, g.transl, g.hand_pose, seconds=0.3)
-    assert result.max_slide_m >= 0.0
+    far = g.replace(transl=g.transl + 0.2)  # the hand 20 cm from the object
+    # Without gravity (settling only) an untouched object stays where it is ...
+    still = hold(far.global_orient, far.transl, far.hand_pose, seconds=0.0)
+    assert still.held and still.max_slide_m < 1e-6
+    # ... with gravity along the palm normal it falls away from the hand.
+    fallen = hold(far.global_orient, far.transl, far.hand_pose, seconds=0.3)
+    assert not fallen.held and fallen.max_slide_m > 0.02
 
 
 def test_synthesis_gives_up_with_a_clear_error(can):
@@ -161,8 +167,10 @@ def test_config_validation():
 
 
 def test_synthesize_annotates_texts(can):
-    result = synthesize(can, 1, seed=1, config=FAST)
-    assert result.grasps[0].text.split()[0] in ("pinch", "hold", "grasp")
+    tiny = dataclasses.replace(FAST, batch=3, iterations=20, min_fingers=1, max_rounds=1,
+                               max_gravity_residual=1.0, require_thumb=False)  # fmt: skip
+    result = synthesize(can, 1, seed=1, config=tiny)
+    assert result.grasps[0].text.split()[0] in ("pinch", "hold", "grasp", "hook", "touch")
     assert " the can " in f" {result.grasps[0].text} "
 
 

@@ -10,7 +10,12 @@ from scipy.spatial.transform import Rotation
 
 from semgrasp_env.errors import SemGraspError
 from semgrasp_env.grasp import ReferenceGrasp
-from semgrasp_env.mano.kinematics import euler_to_rotvec, joint_frames, rotvec_to_euler
+from semgrasp_env.mano.kinematics import (
+    euler_to_rotvec,
+    joint_frames,
+    palm_normal,
+    rotvec_to_euler,
+)
 from semgrasp_env.synthesis import (
     GraspTarget,
     analyze_contacts,
@@ -170,6 +175,15 @@ def test_perturb_translation_moves_every_keypoint_by_the_offset():
     assert not np.allclose(d[0], d[1])
     assert all(a == b for a, b in zip(moved, perturb(grasps, translation_m=0.03, seed=1),
                                        strict=True))  # fmt: skip
+
+
+def test_perturb_back_moves_against_the_palm_normal():
+    grasps = _grasps()
+    for g, b in zip(grasps, perturb(grasps, translation_m=0.03, direction="back"), strict=True):
+        shift = b.keypoints()[0] - g.keypoints()[0]
+        assert np.allclose(shift, -0.03 * palm_normal(g.keypoints()), atol=1e-12)
+    with pytest.raises(SemGraspError, match="direction"):
+        perturb(grasps, translation_m=0.03, direction="sideways")
 
 
 def test_perturb_rotation_turns_about_the_wrist_by_the_angle():

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from semgrasp_env.errors import SemGraspError
 from semgrasp_env.grasp import ReferenceGrasp
-from semgrasp_env.mano.kinematics import euler_to_rotvec, rotvec_to_euler
+from semgrasp_env.mano.kinematics import euler_to_rotvec, palm_normal, rotvec_to_euler
 
 __all__ = ["perturb"]
 
@@ -38,10 +38,13 @@ def perturb(
     rotation_rad: float = 0.0,
     finger_open: float = 0.0,
     seed: int = 0,
+    direction: str = "random",
 ) -> list[ReferenceGrasp]:
     """Return degraded copies of grasps (same order, new ids, same object and text).
 
-    Each copy is moved by exactly ``translation_m`` along a random direction, turned by
+    Each copy is moved by exactly ``translation_m`` along a random direction (or, with
+    ``direction="back"``, backwards along the negative palm normal, away from the object,
+    so the fingers close on air), turned by
     exactly ``rotation_rad`` about a random axis through the wrist joint (the MANO global
     rotation's pivot, so the wrist stays put and the fingers swing), and has its fingers
     opened: every finger hinge angle (the hand's qpos, intrinsic XYZ Euler angles of each
@@ -58,6 +61,7 @@ def perturb(
         rotation_rad: Rotation angle about the wrist, radians, in [0, pi].
         finger_open: Share of the way to the flat hand, in [0, 1].
         seed: Random seed of the directions.
+        direction: "random" or "back" (see above).
 
     Raises:
         SemGraspError: A parameter is out of range, nothing would change, or a
@@ -72,6 +76,8 @@ def perturb(
         if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
             raise SemGraspError(f"perturb: {name} must be a number in [{lo}, {hi:.4g}], got "
                                 f"{value!r}")  # fmt: skip
+    if direction not in ("random", "back"):
+        raise SemGraspError(f"perturb: direction must be 'random' or 'back', got {direction!r}")
     if translation_m == 0 and rotation_rad == 0 and finger_open == 0:
         raise SemGraspError(
             "perturb: nothing to do; give translation_m, rotation_rad or finger_open"
@@ -85,6 +91,8 @@ def perturb(
     for g, offset, axis in zip(grasps, offsets, axes, strict=True):
         if not isinstance(g, ReferenceGrasp):
             raise SemGraspError(f"perturb expects ReferenceGrasp objects, got {type(g)}")
+        if direction == "back":
+            offset = -palm_normal(g.keypoints()) * translation_m
         turn = Rotation.from_rotvec(axis * rotation_rad)
         new_id = f"{g.id}{suffix}"
         if g.form == "joints":

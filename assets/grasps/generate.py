@@ -1,0 +1,109 @@
+"""Regenerate the bundled reference grasp sets (deterministic).
+
+    .venv/bin/python assets/grasps/generate.py            # both sets
+    .venv/bin/python assets/grasps/generate.py --only mug # one object (into the cache)
+
+Writes ``assets/grasps/default.npz`` (the training objects) and ``assets/grasps/heldout.npz``
+(objects the policies never train on). Each object's grasps come from
+:func:`semgrasp_env.synthesis.synthesize` with a seed derived from the object's name, and
+carry their CapGrasp-style instruction text. Per-object results are cached under
+``cache_dir("grasp-generation")`` (keyed by object, seed, count and settings), so an
+interrupted run resumes where it stopped.
+
+Split (written down here and in the README): held-out objects are three shapes unlike the
+training ones — ``bowl`` (a wide open dish), ``hammer`` (a long tool with a heavy head) and
+``pitcher`` (a large jug with a handle and a spout); the policies train on the other nine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+import zlib
+from dataclasses import asdict
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+#: Objects the policies train on (the default set) and the held-out objects.
+TRAIN_OBJECTS = ("ball", "bottle", "box", "can", "cup", "knife", "mug", "pen", "spatula")
+HELDOUT_OBJECTS = ("bowl", "hammer", "pitcher")
+#: Grasps per object.
+GRASPS_PER_OBJECT = 6
+#: Rounds of candidates before an object is given up.
+MAX_ROUNDS = 12
+
+
+def seed_for(name: str) -> int:
+    """The object's seed: a stable hash of its name."""
+    return zlib.crc32(name.encode("utf-8")) % 100_000
+
+
+def _cache_file(name: str, n: int, config) -> Path:
+    from semgrasp_env.paths import cache_dir
+
+    key = json.dumps([name, seed_for(name), n, asdict(config)], sort_keys=True, default=str)
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    return cache_dir("grasp-generation") / f"{name}-{digest}.json"
+
+
+def object_grasps(name: str, n: int, config):
+    """Synthesise (or read from the cache) ``n`` grasps of one object."""
+    from semgrasp_env.grasp_io import load_grasps, save_grasps
+    from semgrasp_env.synthesis import synthesize
+
+    cache = _cache_file(name, n, config)
+    if cache.is_file():
+        return load_grasps(cache), None
+    result = synthesize(name, n, seed=seed_for(name), config=config, progress=True,
+                        id_prefix=name)  # fmt: skip
+    save_grasps(cache, result.grasps)
+    return result.grasps, result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", nargs="*", default=None, help="objects to (re)generate")
+    parser.add_argument("--n", type=int, default=GRASPS_PER_OBJECT, help="grasps per object")
+    args = parser.parse_args(argv)
+
+    from semgrasp_env.grasp_io import save_grasps
+    from semgrasp_env.synthesis import SynthesisConfig
+
+    config = SynthesisConfig(max_rounds=MAX_ROUNDS)
+    sets = {"default": TRAIN_OBJECTS, "heldout": HELDOUT_OBJECTS}
+    failed = []
+    for set_name, names in sets.items():
+        grasps = []
+        for name in names:
+            if args.only is not None and name not in args.only:
+                continue
+            start = time.perf_counter()
+            try:
+                got, result = object_grasps(name, args.n, config)
+            except Exception as exc:  # report every object, then fail
+                failed.append(name)
+                print(f"{name}: FAILED: {exc}", file=sys.stderr)
+                continue
+            grasps.extend(got)
+            if result is None:
+                print(f"{name}: {len(got)} grasps (cached)")
+            else:
+                print(
+                    f"{name}: {len(got)} grasps, {result.accepted}/{result.candidates} "
+                    f"candidates passed, {time.perf_counter() - start:.0f} s"
+                )
+        if args.only is None and not failed:
+            path = save_grasps(HERE / f"{set_name}.npz", grasps)
+            print(f"wrote {len(grasps)} grasps to {path}")
+    if failed:
+        print(f"failed objects: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
