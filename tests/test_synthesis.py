@@ -25,7 +25,6 @@ from semgrasp_env.synthesis import (
     SynthesisConfigError,
     SynthesisError,
     analyze_contacts,
-    perturb,
     synthesize,
 )
 from semgrasp_env.synthesis.hand import fk_torch, hand_geometry, keypoints_torch, rotvec_matrix

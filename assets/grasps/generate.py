@@ -7,8 +7,8 @@ Writes ``assets/grasps/default.npz`` (the training objects) and ``assets/grasps/
 (objects the policies never train on). Each object's grasps come from
 :func:`semgrasp_env.synthesis.synthesize` with a seed derived from the object's name, and
 carry their CapGrasp-style instruction text. Per-object results are cached under
-``cache_dir("grasp-generation")`` (keyed by object, seed, count and settings), so an
-interrupted run resumes where it stopped.
+``cache_dir("grasp-generation")`` (keyed by object, seed, count, settings and a hash of the
+synthesis code), so an interrupted run resumes where it stopped.
 
 Split (written down here and in the README): held-out objects are three shapes unlike the
 training ones — ``bowl`` (a wide open dish), ``hammer`` (a long tool with a heavy head) and
@@ -42,10 +42,22 @@ def seed_for(name: str) -> int:
     return zlib.crc32(name.encode("utf-8")) % 100_000
 
 
+def code_version() -> str:
+    """Hash of the synthesis package's source: any change to it invalidates the cache."""
+    import semgrasp_env.synthesis as synthesis
+
+    digest = hashlib.sha256()
+    for path in sorted(Path(synthesis.__file__).parent.glob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def _cache_file(name: str, n: int, config) -> Path:
     from semgrasp_env.paths import cache_dir
 
-    key = json.dumps([name, seed_for(name), n, asdict(config)], sort_keys=True, default=str)
+    key = json.dumps(
+        [name, seed_for(name), n, asdict(config), code_version()], sort_keys=True, default=str
+    )
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     return cache_dir("grasp-generation") / f"{name}-{digest}.json"
 

@@ -104,6 +104,9 @@ _RANGE_MARGIN = 1e-4
 #: Pairs of contact groups whose capsules must not overlap (thumb=0 .. pinky=4).
 _SELF_PAIRS = ((1, 2), (2, 3), (3, 4), (0, 1), (0, 2), (1, 3))
 
+#: Share of the approach points drawn on a "handle" part, for objects that have one.
+_HANDLE_SHARE = 0.5
+
 #: Approach: start distance of the anchor from the hull, step and largest travel along
 #: the palm normal (metres).
 _APPROACH_START_M = 0.08
@@ -274,6 +277,13 @@ class GraspSynthesizer:
         with _torch_threads(1):
             torch.manual_seed(seed)
             hull_pts, hull_n = _hull_samples(target.mesh, rng)
+            handle_pts, handle_n = _handle_samples(target)
+            if len(handle_pts):
+                # Objects with a handle: a share of the approaches aim at the handle.
+                k = round(_HANDLE_SHARE / (1.0 - _HANDLE_SHARE) * len(hull_pts))
+                pick = rng.choice(len(handle_pts), size=k, replace=True)
+                hull_pts = np.concatenate([hull_pts, handle_pts[pick]])
+                hull_n = np.concatenate([hull_n, handle_n[pick]])
             for _ in range(cfg.max_rounds):
                 # Sample styles by their pass rates so far (Laplace-smoothed).
                 rate = (passed + 1.0) / (tried + 2.0)
@@ -768,6 +778,21 @@ def _long_axis(mesh: trimesh.Trimesh) -> NDArray:
     v = v - v.mean(axis=0)
     _, _, vt = np.linalg.svd(v, full_matrices=False)
     return vt[0]
+
+
+def _handle_samples(target: GraspTarget) -> tuple[NDArray, NDArray]:
+    """Surface samples (and outward normals) of the target's "handle" part, if it has one."""
+    if target.part_at is None:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    pts = _subsample(target.surface_points, 0.004)
+    normals = _subsample_like(target.surface_points, target.surface_normals, 0.004)
+    labels = np.array([p == "handle" for p in target.parts(pts)], dtype=bool)
+    return pts[labels], normals[labels]
+
+
+def _subsample_like(points: NDArray, values: NDArray, spacing: float) -> NDArray:
+    _, keep = np.unique(np.floor(points / spacing), axis=0, return_index=True)
+    return values[np.sort(keep)]
 
 
 def _perpendicular(n: NDArray) -> NDArray:
