@@ -739,8 +739,23 @@ class GraspSynthesizer:
         )  # fmt: skip
 
     def _diverse(self, accepted, n: int) -> list:
-        """Greedy pick by energy, keeping palm directions/positions apart (then relaxing)."""
-        order = sorted(range(len(accepted)), key=lambda i: accepted[i][0])
+        """Greedy pick keeping palm directions/positions apart (then relaxing).
+
+        Candidates are grouped by contact signature (palm contact, fingers in contact) and
+        taken round-robin over the groups, each group best energy first, so the picks mix
+        grasp types (and hence instructions) where the object allows.
+        """
+        groups: dict[tuple, list[int]] = {}
+        for i in sorted(range(len(accepted)), key=lambda i: accepted[i][0]):
+            report = accepted[i][2]
+            groups.setdefault((report.palm_contact, report.fingers_in_contact), []).append(i)
+        ranked = sorted(groups.values(), key=lambda members: accepted[members[0]][0])
+        order = [
+            members[r]
+            for r in range(max((len(m) for m in ranked), default=0))
+            for members in ranked
+            if r < len(members)
+        ]
         chosen: list[int] = []
         sep = self.config.min_separation_rad
         for factor in (1.0, 0.5, 0.0):
