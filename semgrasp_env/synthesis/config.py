@@ -84,8 +84,8 @@ class SynthesisConfig:
             palm is pulled to touch, not press: pressing pushes the object out).
         friction: Friction coefficient of the gravity-resistance check.
         max_gravity_residual: Reject grasps whose contacts (friction cones of
-            ``friction``) balance less than this fraction of the gravity wrench short;
-            1 disables the check.
+            ``friction``, unbounded force magnitudes) leave more than this fraction of
+            the gravity wrench (along the palm normal) unbalanced; 1 disables the check.
         physics_check: Physics filter of candidates: "lift" runs the MANO lift
             environment's scripted lift (objects it can load: bundled, registered or mesh
             files) and falls back to "hold" for other targets; "hold" runs
