@@ -17,6 +17,7 @@ from semgrasp_env.grasp_io import (
     load_grasps_partial,
     save_grasps,
 )
+from semgrasp_env.scoring import score_grasps
 
 __all__ = [
     "GraspLoad",
@@ -26,4 +27,5 @@ __all__ = [
     "load_grasps",
     "load_grasps_partial",
     "save_grasps",
+    "score_grasps",
 ]

@@ -9,6 +9,10 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
+# MuJoCo picks its OpenGL backend when it is first imported (test collection), so headless
+# rendering must be chosen here, before any test module imports semgrasp_env.
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+
 
 @pytest.fixture(autouse=True, scope="session")
 def _isolated_dirs(tmp_path_factory):

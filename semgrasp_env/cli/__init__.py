@@ -18,7 +18,7 @@ import sys
 from collections.abc import Sequence
 
 from semgrasp_env import __version__
-from semgrasp_env.cli import demo, objects, retarget
+from semgrasp_env.cli import demo, objects, retarget, score
 from semgrasp_env.errors import SemGraspError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "main"]
@@ -29,7 +29,7 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 # One module per subcommand; add new ones here.
-_SUBCOMMANDS = (demo, objects, retarget)
+_SUBCOMMANDS = (demo, objects, retarget, score)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,4 +1,4 @@
-"""``semgrasp-env demo``: lift the bundled default grasps with the MANO-like hand."""
+"""``semgrasp-env demo``: score the bundled default grasps and print the summary."""
 
 from __future__ import annotations
 
@@ -10,51 +10,58 @@ __all__ = ["register", "run"]
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "demo",
-        help="lift the bundled default grasps with the MANO hand and print the verdicts",
+        help="score the bundled default grasps with the best available policy",
         description=(
-            "Put the bundled reference grasps (assets/grasps/default.npz) into MuJoCo with "
-            "the MANO-like hand, run the scripted controller (approach, squeeze, lift 10 cm) "
-            "and print, per grasp, whether the object held (slid <= 4 cm relative to the "
-            "hand), then the success rate per object."
+            "Score the bundled reference grasps (assets/grasps/default.npz) with the "
+            "MANO-like hand and the best policy available (the shipped PPO policy if there "
+            "is one, else the scripted controller: approach, squeeze, lift 10 cm), and "
+            "print the summary: success rate with its 95 %% interval, per object, and the "
+            "physical metrics. The full output (results.jsonl, summary.json, report.md) "
+            "goes to --out (default: a fresh temporary folder)."
         ),
     )
-    parser.add_argument("--limit", type=int, default=None, help="lift only the first N grasps")
-    parser.add_argument("--seed", type=int, default=0, help="environment seed (default 0)")
+    parser.add_argument(
+        "--hand", choices=("mano", "shadow", "both"), default="mano", help="hand (default mano)"
+    )
+    parser.add_argument("--limit", type=int, default=None, help="score only the first N grasps")
+    parser.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    parser.add_argument("--workers", type=int, default=None, help="processes (default: all)")
+    parser.add_argument("--out", default=None, metavar="DIR", help="output folder")
+    parser.add_argument("--pictures", type=int, default=2, help="pictures per hand (default 2)")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    import time
-    from collections import defaultdict
+    import tempfile
 
-    from semgrasp_env.controllers import ScriptedGrasp
-    from semgrasp_env.envs.mano_lift import MANOLiftEnv
+    from semgrasp_env.cli.score import print_summary
+    from semgrasp_env.grasp_io import load_grasps
+    from semgrasp_env.paths import asset_path
+    from semgrasp_env.scoring import best_policy, score_grasps
+    from semgrasp_env.scoring.envs import resolve_hands
 
-    env = MANOLiftEnv()
-    controller = ScriptedGrasp(env)
-    n = len(env.grasps) if args.limit is None else min(args.limit, len(env.grasps))
-    by_object: dict[str, list[bool]] = defaultdict(list)
-    start = time.perf_counter()
-    print(f"{'grasp':<22} {'object':<10} {'verdict':<12} {'slide cm':>8} {'lift cm':>8}")
-    for i in range(n):
-        obs, info = env.reset(seed=args.seed + i, options={"grasp_index": i})
-        terminated = truncated = False
-        while not (terminated or truncated):
-            obs, _, terminated, truncated, step_info = env.step(controller(obs))
-        verdict = "held" if step_info["is_success"] else step_info.get("failure", "?")
-        by_object[info["object"]].append(step_info["is_success"])
-        print(
-            f"{info['grasp_id']:<22} {info['object']:<10} {verdict:<12} "
-            f"{100 * step_info['max_slide_m']:8.2f} {100 * step_info['lift_m']:8.2f}"
-        )
-    env.close()
-    total = [s for v in by_object.values() for s in v]
-    print()
-    for name, results in sorted(by_object.items()):
-        print(f"{name:<10} {sum(results)}/{len(results)} held")
-    rate = sum(total) / max(len(total), 1)
-    print(
-        f"success rate {100 * rate:.1f} % over {len(total)} grasps "
-        f"({time.perf_counter() - start:.1f} s)"
+    hands = resolve_hands(args.hand)
+    policies = {h: best_policy(h) for h in hands}
+    policy = "trained" if all(p != "scripted" for p in policies.values()) else "scripted"
+    grasps = asset_path("grasps", "default.npz")
+    if args.limit is not None:
+        if args.limit < 1:
+            from semgrasp_env.errors import ConfigError
+
+            raise ConfigError(f"--limit must be >= 1, got {args.limit}")
+        grasps = load_grasps(grasps)[: args.limit]
+    out = args.out or tempfile.mkdtemp(prefix="semgrasp-demo-")
+    print(f"scoring the bundled grasps with the {' and '.join(hands)} hand, policy {policy}")
+    summary = score_grasps(
+        grasps,
+        out,
+        hand=hands,
+        policy=policy,
+        seed=args.seed,
+        workers=args.workers,
+        pictures=args.pictures,
+        command="semgrasp-env demo" + (f" --limit {args.limit}" if args.limit else ""),
     )
+    print_summary(summary)
+    print(f"report: {summary['out']}/report.md")
     return 0

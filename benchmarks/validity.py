@@ -1,0 +1,127 @@
+"""Does scoring tell good grasps from broken ones? The bundled grasps against perturbed copies.
+
+For each hand (``mano``, and ``shadow`` once its environment exists) it scores, with the
+scripted policy (or ``--policy``):
+
+- the bundled default grasps (``assets/grasps/default.npz``, or ``--grasps FILE``);
+- perturbed copies from ``semgrasp_env.synthesis.perturb``: the wrist moved 3 cm
+  ("offset"), the fingers opened ("open"), and both ("both");
+
+and prints the success rate of each set (targets, issue 8: originals >= 80 %, broken
+copies <= 10 %, for both hands) and the ROC AUC of the largest slide between the originals
+and each broken set (1.0: every original slid less than every broken copy).
+
+    .venv/bin/python benchmarks/validity.py
+    .venv/bin/python benchmarks/validity.py --hand mano --workers 2 --out /tmp/validity
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+# benchmarks/retarget.py would shadow the retarget package: keep this folder off the path.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent]
+
+#: Perturbations: name -> keyword arguments of ``perturb``.
+PERTURBATIONS = {
+    "offset": {"translation_m": 0.03, "rotation_rad": 0.0, "finger_open": 0.0},
+    "open": {"translation_m": 0.0, "rotation_rad": 0.0, "finger_open": 1.0},
+    "both": {"translation_m": 0.03, "rotation_rad": 0.0, "finger_open": 1.0},
+}
+
+
+def roc_auc(positive, negative) -> float:
+    """ROC AUC of telling ``positive`` from ``negative`` by a *lower* score (Mann-Whitney:
+    P(pos < neg) + P(tie) / 2)."""
+    p = np.asarray(positive, dtype=float)[:, None]
+    n = np.asarray(negative, dtype=float)[None, :]
+    if not p.size or not n.size:
+        return float("nan")
+    return float(np.mean((p < n) + 0.5 * (p == n)))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--grasps", default=str(REPO / "assets" / "grasps" / "default.npz"))
+    parser.add_argument("--hand", choices=("mano", "shadow", "both"), default="both")
+    parser.add_argument("--policy", default="scripted")
+    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default=None, help="keep the scoring folders here")
+    args = parser.parse_args()
+
+    from semgrasp_env import score_grasps
+    from semgrasp_env.errors import ConfigError
+    from semgrasp_env.grasp_io import load_grasps
+    from semgrasp_env.scoring.envs import resolve_hands
+
+    if not Path(args.grasps).exists():
+        print(
+            f"validity: {args.grasps} does not exist (the bundled default set is made by "
+            "the synthesis part of the project); pass --grasps FILE",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        from semgrasp_env.synthesis import perturb
+    except ImportError as exc:
+        print(f"validity: semgrasp_env.synthesis.perturb is not available ({exc})", file=sys.stderr)
+        return 2
+    hands = []
+    for h in ("mano", "shadow") if args.hand == "both" else (args.hand,):
+        try:
+            hands += list(resolve_hands(h))
+        except ConfigError as exc:
+            print(f"validity: skipping {h}: {exc}")
+    grasps = load_grasps(args.grasps)
+    sets = {"original": grasps}
+    for name, kwargs in PERTURBATIONS.items():
+        sets[name] = list(perturb(grasps, seed=args.seed, **kwargs))
+    root = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="semgrasp-validity-"))
+    print(f"{len(grasps)} grasps from {args.grasps}; policy {args.policy}; folders in {root}")
+    print()
+    print(
+        f"{'hand':<7} {'set':<9} {'n':>4} {'success':>8} {'95 % CI':>15} {'AUC(slide)':>10} "
+        f"{'target':>8}"
+    )
+    ok = True
+    for hand in hands:
+        slides = {}
+        for name, group in sets.items():
+            out = root / f"{hand}_{name}"
+            s = score_grasps(
+                group,
+                out,
+                hand=hand,
+                policy=args.policy,
+                workers=args.workers,
+                seed=args.seed,
+                metrics=False,
+                pictures=0,
+            )
+            rows = [json.loads(x) for x in (out / "results.jsonl").open()]
+            slides[name] = [r["max_slide_m"] for r in rows if r["status"] == "scored"]
+            rate = s["success_rate"] or 0.0
+            target = rate >= 0.8 if name == "original" else rate <= 0.1
+            ok &= target
+            auc = "" if name == "original" else f"{roc_auc(slides['original'], slides[name]):.3f}"
+            lo, hi = s["ci95"]
+            print(
+                f"{hand:<7} {name:<9} {s['n']:>4} {100 * rate:>7.1f}% "
+                f"[{100 * lo:5.1f}, {100 * hi:5.1f}] {auc:>10} "
+                f"{'ok' if target else 'MISSED':>8}"
+            )
+    print()
+    print("targets: originals >= 80 %, broken copies <= 10 % (each hand)")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,184 @@
+"""``semgrasp-env score``: the lift success of a file of generated grasps, with a report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["EXIT_CODES", "register", "run"]
+
+#: Exit codes of ``semgrasp-env score``.
+EXIT_CODES = {
+    0: "every entry was scored (whatever the success rate)",
+    1: "scored, but some entries were rejected (malformed, unknown object) or hit an "
+    "error; each is a line of results.jsonl with its reason",
+    2: "bad usage or input: unreadable grasp file, no valid grasp, unknown hand or policy, "
+    "missing shipped policy, or an output folder holding another run",
+    130: "interrupted (Ctrl-C); results so far are kept: rerun the same command to resume",
+}
+
+_EPILOG = "exit codes:\n" + "\n".join(f"  {k:<4} {v}" for k, v in EXIT_CODES.items())
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "score",
+        help="score a file of generated grasps by lift success (results, summary, report)",
+        description=(
+            "Put each grasp of GRASPS into MuJoCo with the chosen hand, let the policy take "
+            "it and lift the object 10 cm, and judge it (held: slid <= 4 cm relative to the "
+            "hand). Writes DIR/results.jsonl (one line per grasp, hand and trial, as they "
+            "finish; rerunning with the same DIR resumes), DIR/summary.json (success rate, "
+            "Wilson 95 %% interval, by object and instruction, physical metrics) and "
+            "DIR/report.md with plots and pictures."
+        ),
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("grasps", metavar="GRASPS", help="grasp file (.npz, .json, .jsonl)")
+    parser.add_argument(
+        "--hand", choices=("mano", "shadow", "both"), default="mano", help="hand (default mano)"
+    )
+    parser.add_argument(
+        "--policy",
+        default="scripted",
+        metavar="{scripted,mano,shadow,trained,PATH}",
+        help="scripted controller (default), a shipped PPO policy (mano, shadow; trained: "
+        "each hand's own), or the path of a stable-baselines3 PPO .zip (vecnormalize.pkl "
+        "beside it is used)",
+    )
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--trials", type=int, default=1, metavar="K", help="episodes per grasp")
+    parser.add_argument(
+        "--workers", type=int, default=None, metavar="W", help="processes (default: all cores)"
+    )
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0)")
+    parser.add_argument(
+        "--protocol",
+        choices=("semgrasp", "dgrasp"),
+        default="semgrasp",
+        help="semgrasp: lift 10 cm (default); dgrasp: the table drops away",
+    )
+    parser.add_argument(
+        "--pictures",
+        type=int,
+        default=4,
+        metavar="N",
+        help="grasps per hand rendered in the report (default 4; 0: none)",
+    )
+    parser.add_argument(
+        "--no-metrics",
+        action="store_true",
+        help="skip the physical metrics (penetration, intersection volume, displacement)",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(run=run)
+
+
+def print_summary(summary: dict, file=None) -> None:
+    """Print the headline numbers of a summary."""
+    file = file or sys.stdout
+
+    def pct(x):
+        return "-" if x is None else f"{100 * x:.1f} %"
+
+    lo, hi = summary["ci95"]
+    print(
+        f"hand {summary['hand']}, policy {summary['policy']}, protocol {summary['protocol']}: "
+        f"{summary['successes']}/{summary['n']} held, success {pct(summary['success_rate'])} "
+        f"(95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)",
+        file=file,
+    )
+    for hand, block in summary["by_hand"].items():
+        for name, r in block["by_object"].items():
+            print(
+                f"  {hand:<6} {name:<12} {r['successes']:>4}/{r['n']:<4} "
+                f"{pct(r['success_rate']):>8}",
+                file=file,
+            )
+        mean = {
+            k: "-" if v["mean"] is None else f"{v['mean']:.2f}"
+            for k, v in block["metrics"].items()
+            if isinstance(v, dict)
+        }
+        print(
+            f"  {hand:<6} penetration {mean['penetration_cm']} cm, intersection "
+            f"{mean['intersection_cm3']} cm3, displacement {mean['displacement_cm']} cm "
+            "(means over grasps)",
+            file=file,
+        )
+    if summary["failures"]:
+        reasons = ", ".join(f"{k} {v}" for k, v in summary["failures"].items())
+        print(f"  failures: {reasons}", file=file)
+    if summary["rejected"] or summary["errors"]:
+        print(
+            f"  not scored: {summary['rejected']} rejected, {summary['errors']} errors:",
+            file=file,
+        )
+        for r in summary["not_scored"][:10]:
+            print(f"    entry {r['entry']} ({r['id']}): {r['reason']}", file=file)
+        if len(summary["not_scored"]) > 10:
+            print(f"    ... and {len(summary['not_scored']) - 10} more", file=file)
+    if summary.get("pictures_error"):
+        print(f"  pictures skipped: {summary['pictures_error']}", file=file)
+
+
+def exit_code(summary: dict) -> int:
+    """0 all scored, 1 some not scored, 2 nothing could be scored."""
+    if summary["n"] == 0 and (summary["rejected"] or summary["errors"]):
+        return 2
+    return 1 if summary["rejected"] or summary["errors"] else 0
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The command line that reproduces this run (canonical form)."""
+    import shlex
+
+    parts = [
+        "semgrasp-env",
+        "score",
+        args.grasps,
+        "--hand",
+        args.hand,
+        "--policy",
+        str(args.policy),
+        "--out",
+        args.out,
+        "--trials",
+        str(args.trials),
+        "--seed",
+        str(args.seed),
+        "--protocol",
+        args.protocol,
+    ]
+    if args.no_metrics:
+        parts.append("--no-metrics")
+    return shlex.join(parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    from semgrasp_env.scoring import score_grasps
+
+    summary = score_grasps(
+        args.grasps,
+        args.out,
+        hand=args.hand,
+        policy=args.policy,
+        trials=args.trials,
+        workers=args.workers,
+        seed=args.seed,
+        protocol=args.protocol,
+        metrics=not args.no_metrics,
+        pictures=args.pictures,
+        progress=not args.quiet,
+        command=_command(args),
+    )
+    print_summary(summary)
+    print(f"report: {summary['out']}/report.md")
+    code = exit_code(summary)
+    if code == 2:
+        print(
+            "semgrasp-env score: error: no grasp could be scored; see the reasons above",
+            file=sys.stderr,
+        )
+    return code

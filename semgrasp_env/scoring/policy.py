@@ -1,0 +1,218 @@
+"""Which controller drives the hand while grasps are scored, and loading it.
+
+``--policy`` takes:
+
+- ``scripted``: :class:`semgrasp_env.controllers.ScriptedGrasp`, the no-learning baseline,
+  for any hand;
+- ``mano`` / ``shadow``: the PPO policy shipped for that hand, in ``policies/<hand>/``
+  (``model.zip`` and the ``vecnormalize.pkl`` statistics beside it);
+- ``trained``: the shipped policy of each hand scored (handy with ``--hand both``);
+- a path: a stable-baselines3 PPO ``.zip`` (or a folder holding one), with the
+  ``vecnormalize.pkl`` observation statistics beside it when it was trained with
+  ``VecNormalize``.
+
+:func:`resolve_policy` checks the choice up front (in the main process, so a bad choice
+fails before any work); :func:`load_policy` builds the controller for one environment
+(inside each worker).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semgrasp_env.errors import AssetError, ConfigError
+
+__all__ = [
+    "POLICY_NAMES",
+    "VECNORMALIZE_NAME",
+    "Policy",
+    "PolicySource",
+    "TrainedPolicy",
+    "best_policy",
+    "load_policy",
+    "resolve_policy",
+    "shipped_policy_dir",
+]
+
+#: Names ``--policy`` understands besides a path.
+POLICY_NAMES = ("scripted", "mano", "shadow", "trained")
+#: File name of the VecNormalize statistics saved beside a model.
+VECNORMALIZE_NAME = "vecnormalize.pkl"
+_MODEL_NAMES = ("model.zip", "best_model.zip")
+
+
+class Policy(Protocol):
+    """What drives an episode: SB3's ``predict`` signature."""
+
+    def predict(
+        self,
+        observation: NDArray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray, Any]: ...
+
+
+class PolicySource(NamedTuple):
+    """A resolved policy choice for one hand.
+
+    Attributes:
+        kind: "scripted" or "sb3".
+        model: The model ``.zip`` (None for scripted).
+        vecnormalize: The observation statistics beside it, or None.
+    """
+
+    kind: str
+    model: Path | None = None
+    vecnormalize: Path | None = None
+
+
+def shipped_policy_dir(hand: str) -> Path:
+    """Folder of the policy shipped for ``hand`` ("mano", "shadow"): ``policies/<hand>/``."""
+    import policies
+
+    return Path(policies.__file__).resolve().parent / hand
+
+
+def _from_path(path: Path, what: str) -> PolicySource:
+    if path.is_dir():
+        for name in _MODEL_NAMES:
+            if (path / name).is_file():
+                path = path / name
+                break
+        else:
+            zips = sorted(path.glob("*.zip"))
+            if len(zips) != 1:
+                found = ", ".join(z.name for z in zips) or "none"
+                raise AssetError(
+                    f"{what}: folder {path} holds no single model .zip (found: {found}); "
+                    "pass the .zip itself"
+                )
+            path = zips[0]
+    if not path.is_file():
+        raise AssetError(f"{what}: {path} not found; pass a stable-baselines3 PPO .zip")
+    if path.suffix != ".zip":
+        raise AssetError(f"{what}: {path} is not a .zip; pass a stable-baselines3 PPO .zip")
+    stats = path.parent / VECNORMALIZE_NAME
+    return PolicySource("sb3", path, stats if stats.is_file() else None)
+
+
+def resolve_policy(policy: str | os.PathLike, hand: str) -> PolicySource:
+    """Resolve a ``--policy`` value for ``hand``.
+
+    Raises:
+        ConfigError: A shipped policy of another hand was asked for.
+        AssetError: The shipped policy is not there (yet), or the path holds no model.
+    """
+    name = str(policy)
+    if name == "scripted":
+        return PolicySource("scripted")
+    if name in ("mano", "shadow", "trained"):
+        owner = hand if name == "trained" else name
+        if owner != hand:
+            raise ConfigError(
+                f"policy {name!r} drives the {name} hand and cannot score --hand {hand}; use "
+                f"--policy {hand}, --policy trained (each hand's own) or --policy scripted"
+            )
+        folder = shipped_policy_dir(owner)
+        if not any((folder / n).is_file() for n in _MODEL_NAMES):
+            raise AssetError(
+                f"no trained policy is shipped for the {owner} hand yet (expected "
+                f"{folder / _MODEL_NAMES[0]}); train one with `semgrasp-env train --hand "
+                f"{owner}`, pass --policy PATH to a PPO .zip, or use --policy scripted"
+            )
+        return _from_path(folder, f"shipped {owner} policy")
+    return _from_path(Path(name).expanduser(), f"policy {name!r}")
+
+
+def best_policy(hand: str) -> str:
+    """The best policy available for ``hand``: its shipped PPO policy, else "scripted"."""
+    try:
+        resolve_policy(hand, hand)
+    except AssetError:
+        return "scripted"
+    return hand
+
+
+class TrainedPolicy:
+    """A stable-baselines3 model with its VecNormalize observation statistics.
+
+    Args:
+        model: The loaded SB3 model.
+        obs_normalizer: The unpickled ``VecNormalize`` (its statistics only), or None.
+    """
+
+    def __init__(self, model, obs_normalizer=None) -> None:
+        self.model = model
+        self.obs_normalizer = obs_normalizer
+
+    def predict(
+        self,
+        observation: NDArray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray, Any]:
+        obs = np.asarray(observation)
+        if self.obs_normalizer is not None:
+            obs = self.obs_normalizer.normalize_obs(obs)
+        return self.model.predict(
+            obs, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+
+
+def load_policy(source: PolicySource, env) -> Policy:
+    """Build the controller of ``source`` for ``env`` (a lift env, possibly wrapped).
+
+    Raises:
+        AssetError: The model or its statistics cannot be read, or they do not fit the
+            environment's observation/action spaces.
+    """
+    if source.kind == "scripted":
+        from semgrasp_env.controllers import ScriptedGrasp
+
+        return ScriptedGrasp(env)
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)
+    try:
+        model = PPO.load(str(source.model), device="cpu")
+    except Exception as exc:  # SB3 raises many types on a foreign file; say which file
+        raise AssetError(
+            f"{source.model}: not a loadable stable-baselines3 PPO model "
+            f"({type(exc).__name__}: {exc})"
+        ) from None
+    for what, have, want in (
+        ("observation", model.observation_space, env.observation_space),
+        ("action", model.action_space, env.action_space),
+    ):
+        if have.shape != want.shape:
+            raise AssetError(
+                f"{source.model}: the policy's {what} space has shape {have.shape}, the "
+                f"environment's {want.shape}; it was trained on another hand or env version"
+            )
+    normalizer = None
+    if source.vecnormalize is not None:
+        try:
+            with open(source.vecnormalize, "rb") as f:
+                normalizer = pickle.load(f)
+            mean = np.asarray(normalizer.obs_rms.mean)
+        except Exception as exc:  # a foreign or truncated pickle
+            raise AssetError(
+                f"{source.vecnormalize}: not VecNormalize statistics ({type(exc).__name__}: "
+                f"{exc}); re-save them with VecNormalize.save()"
+            ) from None
+        if mean.shape != env.observation_space.shape:
+            raise AssetError(
+                f"{source.vecnormalize}: statistics of shape {mean.shape} do not fit the "
+                f"observation shape {env.observation_space.shape}"
+            )
+        normalizer.training = False
+    return TrainedPolicy(model, normalizer)

@@ -1,0 +1,191 @@
+"""Spreading the chunks of a run over worker processes (or running them in-process).
+
+:func:`plan_chunks` groups the items of a run by hand and object (so each worker compiles
+an object's models once) and cuts big groups so that every worker gets a share.
+:func:`run_chunks` yields result records as they come. With more than one worker it
+starts that many ``spawn`` processes (fresh interpreters: no state inherited from the
+caller, safe with MuJoCo and torch); they ignore Ctrl-C, which the caller handles by
+stopping them, and they stop themselves if the caller dies (``kill -9``). A worker that
+dies (e.g. a segfault) has the items it had not finished recorded as errors.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import queue
+import signal
+from collections import defaultdict
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+from semgrasp_env.errors import SemGraspError
+from semgrasp_env.scoring.worker import (
+    Chunk,
+    Job,
+    Worker,
+    configure_logging,
+    error_record,
+    remove_logging,
+)
+
+__all__ = ["default_workers", "plan_chunks", "run_chunks"]
+
+#: Chunks per worker the planner aims at (more: better balance, more env rebuilds).
+CHUNKS_PER_WORKER = 3
+
+
+def default_workers() -> int:
+    """The CPU cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def plan_chunks(job: Job, items: Sequence[tuple[int, str, int]], workers: int) -> list[Chunk]:
+    """Group ``items`` (grasp index, hand, trial) into chunks of one hand and object.
+
+    Groups larger than ``len(items) / (workers * CHUNKS_PER_WORKER)`` are cut (a grasp's
+    trials stay together where they fit); the biggest groups come first.
+    """
+    groups: dict[tuple[str, str], list[tuple[int, int]]] = defaultdict(list)
+    for index, hand, trial in sorted(items, key=lambda it: (it[1], it[0], it[2])):
+        groups[(hand, job.grasps[index].object)].append((index, trial))
+    size = max(1, math.ceil(len(items) / (max(1, workers) * CHUNKS_PER_WORKER)))
+    chunks = []
+    for (hand, obj), group in sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0])):
+        for start in range(0, len(group), size):
+            chunks.append(Chunk(hand, obj, tuple(group[start : start + size])))
+    return chunks
+
+
+def run_chunks(job: Job, chunks: Sequence[Chunk], workers: int) -> Iterator[dict[str, Any]]:
+    """Yield the record of every item of ``chunks`` as it is finished.
+
+    Args:
+        job: The run.
+        chunks: From :func:`plan_chunks`.
+        workers: Processes to use; 1 runs in this process.
+    """
+    workers = max(1, min(workers, len(chunks)))
+    if not chunks:
+        return
+    if workers == 1:
+        yield from _run_here(job, chunks)
+    else:
+        yield from _run_processes(job, chunks, workers)
+
+
+def _run_here(job: Job, chunks: Sequence[Chunk]) -> Iterator[dict[str, Any]]:
+    handler = configure_logging(job.log_path)
+    worker = Worker(job)
+    try:
+        for chunk in chunks:
+            yield from worker.run(chunk)
+    finally:
+        worker.close()
+        remove_logging(handler)
+
+
+def _worker_main(job: Job, tasks, results, parent: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    configure_logging(job.log_path)
+    worker = Worker(job)
+    results.put(("ready", None, os.getpid()))
+    try:
+        while True:
+            cid, chunk = tasks.get()
+            if chunk is None:
+                break
+            results.put(("start", cid, os.getpid()))
+            for record in worker.run(chunk):
+                if os.getppid() != parent:  # the parent is gone: stop
+                    return
+                results.put(("record", cid, record))
+            results.put(("done", cid, None))
+    finally:
+        worker.close()
+
+
+def _run_processes(job: Job, chunks: Sequence[Chunk], workers: int) -> Iterator[dict[str, Any]]:
+    ctx = mp.get_context("spawn")
+    tasks, results = ctx.Queue(), ctx.Queue()
+    for cid, chunk in enumerate(chunks):
+        tasks.put((cid, chunk))
+    for _ in range(workers):
+        tasks.put((None, None))
+    procs = [
+        ctx.Process(
+            target=_worker_main,
+            args=(job, tasks, results, os.getpid()),
+            daemon=True,
+            name=f"semgrasp-score-{i}",
+        )
+        for i in range(workers)
+    ]
+    pending = {cid: list(chunk.items) for cid, chunk in enumerate(chunks)}
+    owner: dict[int, int] = {}  # chunk -> pid of the worker on it
+    ready: set[int] = set()
+    try:
+        for p in procs:
+            p.start()
+        while pending:
+            try:
+                kind, cid, payload = results.get(timeout=0.5)
+            except queue.Empty:
+                _check_started(procs, ready)
+                yield from _reap(job, chunks, procs, pending, owner)
+                if pending and not any(p.is_alive() for p in procs):
+                    # Everyone exited, yet items are missing: record them, never hang.
+                    for cid in list(pending):
+                        yield from _lost(job, chunks[cid], pending.pop(cid), "worker exited")
+                continue
+            if kind == "ready":
+                ready.add(payload)
+            elif kind == "start":
+                owner[cid] = payload
+            elif kind == "record":
+                items = pending.get(cid)
+                if items:
+                    items.pop(0)  # records of a chunk arrive in item order
+                yield payload
+            elif kind == "done":
+                pending.pop(cid, None)
+                owner.pop(cid, None)
+    finally:
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+        for p in procs:
+            if p.pid is not None:
+                p.join(timeout=5)
+        tasks.close()
+        results.close()
+
+
+def _check_started(procs, ready: set[int]) -> None:
+    """Raise if a worker died before it was ready (it could not even start)."""
+    for p in procs:
+        if p.pid is not None and not p.is_alive() and p.pid not in ready and p.exitcode:
+            raise SemGraspError(
+                f"a scoring worker process failed to start (exit code {p.exitcode}). Worker "
+                "processes are started with 'spawn', which re-imports your main script: call "
+                'score_grasps under `if __name__ == "__main__":`, or pass workers=1'
+            )
+
+
+def _reap(job, chunks, procs, pending, owner) -> Iterator[dict[str, Any]]:
+    """Record the unfinished items of chunks whose worker died."""
+    dead = {p.pid: p.exitcode for p in procs if not p.is_alive() and p.exitcode not in (0, None)}
+    for cid, pid in list(owner.items()):
+        if pid in dead and cid in pending:
+            reason = f"worker process died (exit code {dead[pid]})"
+            yield from _lost(job, chunks[cid], pending.pop(cid), reason)
+            owner.pop(cid)
+
+
+def _lost(job: Job, chunk: Chunk, items, reason: str) -> Iterator[dict[str, Any]]:
+    for index, trial in items:
+        yield error_record(job, index, chunk.hand, trial, reason)

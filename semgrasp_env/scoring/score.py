@@ -1,0 +1,341 @@
+"""``score_grasps``: the success rate of a file of generated grasps, with a report.
+
+The steps: resolve hands and policy (fail fast on a bad choice), read the grasps keeping
+the valid ones and recording the rejected entries, check the output folder (a rerun
+resumes, a different run is refused), score what is not done yet over the worker pool
+(results are written as they come), then write ``summary.json``, the plots, a few
+pictures and ``report.md``. Output contract: ``shared/DESIGN.md``, "Scoring output".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from semgrasp_env import __version__
+from semgrasp_env.errors import ConfigError, GraspFileError, SemGraspError
+from semgrasp_env.grasp import ReferenceGrasp
+from semgrasp_env.grasp_io import load_grasps_partial
+from semgrasp_env.scoring.envs import resolve_hands
+from semgrasp_env.scoring.physical import MetricsConfig
+from semgrasp_env.scoring.pictures import pick_for_pictures, render_pictures
+from semgrasp_env.scoring.policy import resolve_policy
+from semgrasp_env.scoring.pool import default_workers, plan_chunks, run_chunks
+from semgrasp_env.scoring.report import plot_all, write_report
+from semgrasp_env.scoring.results import ResultsStore, check_manifest
+from semgrasp_env.scoring.summary import summarize
+from semgrasp_env.scoring.worker import LOG_NAME, Job, error_record
+
+__all__ = ["SUMMARY_NAME", "score_grasps"]
+
+SUMMARY_NAME = "summary.json"
+
+
+def _sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _sha256_grasps(grasps: Sequence[ReferenceGrasp]) -> str:
+    h = hashlib.sha256()
+    for g in grasps:
+        h.update(json.dumps([g.id, g.object, g.text]).encode())
+        for name in ("global_orient", "transl", "hand_pose", "joints"):
+            value = getattr(g, name)
+            h.update(b"-" if value is None else np.ascontiguousarray(value).tobytes())
+    return h.hexdigest()
+
+
+def _entry_positions(path: Path, n_entries: int) -> list[int]:
+    """File positions of the entries, as the loaders number them (.jsonl: line - 1)."""
+    if path.suffix.lower() == ".jsonl":
+        text = path.read_text(encoding="utf-8")
+        return [i for i, line in enumerate(text.splitlines()) if line.strip()]
+    return list(range(n_entries))
+
+
+def _read_grasps(grasps) -> tuple[list[ReferenceGrasp], list[int], list, str, str]:
+    """-> (grasps, their entries, rejected entries, content hash, source description)."""
+    if grasps is None:
+        from semgrasp_env.paths import asset_path
+
+        grasps = asset_path("grasps", "default.npz")
+    if isinstance(grasps, (str, os.PathLike)):
+        path = Path(grasps).expanduser()
+        good, rejected = load_grasps_partial(path)
+        bad = {r.entry for r in rejected}
+        positions = _entry_positions(path, len(good) + len(rejected))
+        entries = [p for p in positions if p not in bad]
+        if len(entries) != len(good):  # numbering differs from the loader's: plain order
+            entries = list(range(len(good)))
+        return good, entries, list(rejected), _sha256_file(path), str(path.resolve())
+    good = list(grasps)
+    for i, g in enumerate(good):
+        if not isinstance(g, ReferenceGrasp):
+            raise ConfigError(
+                f"grasps[{i}] is a {type(g).__name__}; pass ReferenceGrasp objects or a path"
+            )
+    ids = [g.id for g in good]
+    if len(set(ids)) != len(ids):
+        dup = next(i for i in ids if ids.count(i) > 1)
+        raise ConfigError(f"grasp ids must be unique, {dup!r} appears more than once")
+    return good, list(range(len(good))), [], _sha256_grasps(good), "<list of ReferenceGrasp>"
+
+
+def _check_objects(grasps: Sequence[ReferenceGrasp], env_kwargs: Mapping[str, Any]):
+    """Load each object once (this also builds the hulls of a new mesh, before the
+    workers start); return {object: error message} for those that cannot be used."""
+    from semgrasp_env import objects
+
+    broken: dict[str, str] = {}
+    for name in sorted({g.object for g in grasps}):
+        try:
+            objects.load_object(name, mass=env_kwargs.get("object_mass"))
+        except SemGraspError as exc:
+            broken[name] = f"object {name!r} cannot be used: {exc}"
+    return broken
+
+
+def _write_json(path: Path, data: Mapping[str, Any]) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def score_grasps(
+    grasps: str | os.PathLike | Sequence[ReferenceGrasp] | None,
+    out: str | os.PathLike,
+    *,
+    hand: str | Sequence[str] = "mano",
+    policy: str | os.PathLike = "scripted",
+    trials: int = 1,
+    workers: int | None = None,
+    seed: int = 0,
+    protocol: str = "semgrasp",
+    deterministic: bool = True,
+    metrics: bool | MetricsConfig = True,
+    pictures: int = 4,
+    env_kwargs: Mapping[str, Any] | None = None,
+    progress: bool = True,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Score grasps by lift success and write ``results.jsonl``, ``summary.json`` and
+    ``report.md`` into ``out``.
+
+    Args:
+        grasps: A grasp file (``.npz``/``.json``/``.jsonl``), a list of
+            :class:`~semgrasp_env.ReferenceGrasp`, or None for the bundled default set.
+            Invalid entries of a file are recorded ("rejected") and the others scored.
+        out: Output folder. Rerunning with the same folder resumes: what is in its
+            ``results.jsonl`` is skipped. A folder holding another run (other grasps,
+            policy, protocol, seed or settings) is refused.
+        hand: "mano", "shadow", "both", or a sequence of hands.
+        policy: "scripted", "mano" / "shadow" (that hand's shipped PPO policy),
+            "trained" (each hand's shipped policy), or a path to an SB3 PPO ``.zip``.
+        trials: Episodes per grasp and hand; trial k resets with seed ``seed + k``.
+        workers: Worker processes (None: every core this process may use; 1: in-process).
+        seed: Run seed.
+        protocol: "semgrasp" (lift 10 cm) or "dgrasp" (the table drops away).
+        deterministic: Deterministic actions (``predict(deterministic=...)``).
+        metrics: Compute the physical metrics (True, False, or a :class:`MetricsConfig`).
+        pictures: Grasps per hand to render (reference and after the lift); 0 for none.
+        env_kwargs: More keyword arguments of the lift environments (``object_mass``,
+            ``friction``, ``lift_height``, ``slide_threshold``, ``physics``...).
+        progress: Show a tqdm progress bar (on stderr).
+        command: The command line, quoted in the report.
+
+    Returns:
+        The summary (also written to ``out/summary.json``): see
+        :func:`semgrasp_env.scoring.summary.summarize` for its keys; it adds
+        ``n_entries`` (entries in the input), ``grasps`` (their source), ``out``,
+        ``seconds`` (wall time of this call), ``episodes_run`` and ``pictures_error``
+        (None, or why pictures could not be rendered).
+
+    Raises:
+        ConfigError: Bad arguments (unknown hand or policy name, trials < 1, ...).
+        GraspFileError: The grasp file cannot be read at all.
+        AssetError: A shipped policy is not there, or a policy file cannot be loaded.
+        ResultsError: ``out`` holds another run's results.
+        KeyboardInterrupt: Interrupted; everything finished so far is in
+            ``results.jsonl`` and a rerun completes the run.
+    """
+    start = time.perf_counter()
+    if int(trials) != trials or trials < 1:
+        raise ConfigError(f"trials must be a positive integer, got {trials!r}")
+    if workers is not None and (int(workers) != workers or workers < 1):
+        raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+    if int(pictures) != pictures or pictures < 0:
+        raise ConfigError(f"pictures must be a non-negative integer, got {pictures!r}")
+    from semgrasp_env.envs.protocol import PROTOCOLS
+
+    if protocol not in PROTOCOLS:
+        raise ConfigError(f"unknown protocol {protocol!r}; use one of {PROTOCOLS}")
+    env_kwargs = dict(env_kwargs or {})
+    for key in ("grasps", "protocol", "render_mode"):
+        if key in env_kwargs:
+            raise ConfigError(f"env_kwargs must not set {key!r}; it is an argument of its own")
+    metrics_config = (
+        metrics if isinstance(metrics, MetricsConfig) else (MetricsConfig() if metrics else None)
+    )
+    hands = resolve_hands(hand)
+    policy_name = str(policy)
+    sources = {h: resolve_policy(policy, h) for h in hands}
+
+    good, entries, rejected, digest, source = _read_grasps(grasps)
+    if not good and not rejected:
+        raise GraspFileError(f"{source}: holds no grasps")
+
+    out_dir = Path(out).expanduser()
+    store = ResultsStore.open(out_dir)
+    try:
+        check_manifest(
+            out_dir,
+            {
+                "grasps_sha256": digest,
+                "policy": policy_name,
+                "protocol": protocol,
+                "seed": int(seed),
+                "deterministic": bool(deterministic),
+                "metrics": None if metrics_config is None else dataclasses.asdict(metrics_config),
+                "env_kwargs": {k: repr(v) for k, v in sorted(env_kwargs.items())},
+                "version": __version__,
+            },
+        )
+        job = Job(
+            grasps=tuple(good),
+            entries=tuple(entries),
+            policy=policy_name,
+            sources=sources,
+            protocol=protocol,
+            seed=int(seed),
+            deterministic=bool(deterministic),
+            metrics=metrics_config,
+            env_kwargs=env_kwargs,
+            log_path=str(out_dir / LOG_NAME),
+        )
+        for r in rejected:
+            for h in hands:
+                store.append(
+                    {
+                        "id": r.id if r.id is not None else f"entry{r.entry}",
+                        "entry": r.entry,
+                        "hand": h,
+                        "policy": policy_name,
+                        "protocol": protocol,
+                        "status": "rejected",
+                        "success": False,
+                        "failure": f"invalid: {r.reason}",
+                        "seconds": 0.0,
+                    }
+                )
+        done = store.done()
+        todo = [
+            (i, h, k)
+            for h in hands
+            for i, g in enumerate(good)
+            for k in range(trials)
+            if (g.id, h, k) not in done
+        ]
+        broken = _check_objects([good[i] for i, _, _ in todo], env_kwargs) if todo else {}
+        for i, h, k in todo:
+            if good[i].object in broken:
+                store.append(error_record(job, i, h, k, broken[good[i].object]))
+        todo = [(i, h, k) for i, h, k in todo if good[i].object not in broken]
+        n_workers = workers or default_workers()
+        chunks = plan_chunks(job, todo, n_workers)
+        total = len(hands) * len(good) * trials
+        ran = _run(job, chunks, n_workers, store, total, progress)
+        records = store.records()
+    finally:
+        store.close()
+
+    threshold = float(env_kwargs.get("slide_threshold", 0.04))
+    extra = {
+        "n_entries": len(good) + len(rejected),
+        "grasps": source,
+        "out": str(out_dir.resolve()),
+        "slide_threshold_m": threshold,
+        "metrics_settings": None if metrics_config is None else dataclasses.asdict(metrics_config),
+        "episodes_run": ran,
+        "seconds": None,
+        "pictures_error": None,
+    }
+    summary = summarize(
+        records,
+        hands=hands,
+        policy=policy_name,
+        protocol=protocol,
+        seed=int(seed),
+        trials=trials,
+        extra=extra,
+    )
+    summary["seconds"] = time.perf_counter() - start
+    _write_json(out_dir / SUMMARY_NAME, summary)
+
+    plots = plot_all(records, summary, out_dir, threshold_m=threshold)
+    shown, note = [], None
+    if pictures:
+        try:
+            for h in hands:
+                chosen = pick_for_pictures(records, h, pictures)
+                shown += render_pictures(
+                    good,
+                    chosen,
+                    h,
+                    sources[h],
+                    out_dir,
+                    protocol=protocol,
+                    seed=int(seed),
+                    deterministic=deterministic,
+                    env_kwargs=env_kwargs,
+                )
+        except Exception as exc:  # no OpenGL backend: the numbers stand without pictures
+            summary["pictures_error"] = f"{type(exc).__name__}: {exc}"
+            note = (
+                f"Pictures could not be rendered ({summary['pictures_error']}). On a machine "
+                "without a display set MUJOCO_GL=osmesa (or egl) and rerun the command."
+            )
+    summary["seconds"] = time.perf_counter() - start
+    write_report(out_dir, summary, plots, shown, pictures_note=note, command=command)
+    _write_json(out_dir / SUMMARY_NAME, summary)
+    return summary
+
+
+def _run(job, chunks, workers, store, total, progress) -> int:
+    from tqdm.auto import tqdm
+
+    todo = sum(len(c.items) for c in chunks)
+    ran = 0
+    bar = tqdm(
+        total=total,
+        initial=total - todo,
+        desc="scoring",
+        unit="ep",
+        disable=not progress,
+        dynamic_ncols=True,
+    )
+    held = n = 0
+    try:
+        for record in run_chunks(job, chunks, workers):
+            store.append(record)
+            ran += 1
+            if record["status"] == "scored":
+                n += 1
+                held += bool(record["success"])
+            bar.update(1)
+            if n:
+                bar.set_postfix_str(f"held {held}/{n} ({100 * held / n:.0f} %)", refresh=False)
+    finally:
+        bar.close()
+    return ran

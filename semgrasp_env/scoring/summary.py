@@ -1,0 +1,180 @@
+"""The summary of a scoring run: success rates with Wilson 95 % intervals, and means.
+
+:func:`summarize` turns result lines (:mod:`semgrasp_env.scoring.results`) into the
+``summary.json`` object. Success rates count scored episodes (``status`` "scored"); entries
+that could not be scored (rejected by validation, or an error) are counted and listed
+beside them, never silently folded into the rate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["METRICS", "summarize", "wilson_interval"]
+
+#: Physical metrics of a grasp averaged in the summary (result field names).
+METRICS = ("penetration_cm", "intersection_cm3", "displacement_cm")
+
+#: Normal quantile of a two-sided 95 % interval.
+_Z95 = 1.959963984540054
+
+
+def wilson_interval(successes: int, n: int, z: float = _Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion.
+
+    Args:
+        successes: Number of successes (0 <= successes <= n).
+        n: Number of trials.
+        z: Normal quantile (1.96 for 95 %).
+
+    Returns:
+        ``(lo, hi)`` in [0, 1]; ``(0.0, 1.0)`` when ``n`` is 0 (nothing is known).
+    """
+    if n < 0 or not 0 <= successes <= n:
+        raise ValueError(f"need 0 <= successes <= n, got {successes} of {n}")
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    lo, hi = max(0.0, centre - half), min(1.0, centre + half)
+    if successes == 0:  # exact ends (the formula leaves rounding dust there)
+        lo = 0.0
+    if successes == n:
+        hi = 1.0
+    return lo, hi
+
+
+def _rate(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    n = len(records)
+    k = sum(bool(r["success"]) for r in records)
+    lo, hi = wilson_interval(k, n)
+    return {
+        "n": n,
+        "successes": k,
+        "success_rate": k / n if n else None,
+        "ci95": [lo, hi],
+    }
+
+
+def _mean(values: Iterable[Any]) -> float | None:
+    finite = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    return float(np.mean(finite)) if finite else None
+
+
+def _block(scored: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Rates, failure counts, slide statistics and metric means of scored episodes."""
+    out = _rate(scored)
+    groups: dict[str, dict[str, list]] = {
+        "by_object": defaultdict(list),
+        "by_text": defaultdict(list),
+    }
+    for r in scored:
+        groups["by_object"][str(r["object"])].append(r)
+        if r.get("text"):
+            groups["by_text"][str(r["text"])].append(r)
+    for name, group in groups.items():
+        out[name] = {key: _rate(group[key]) for key in sorted(group)}
+    out["failures"] = dict(
+        sorted(Counter(str(r["failure"]) for r in scored if r["failure"]).items())
+    )
+    slides = [r["max_slide_m"] for r in scored]
+    out["max_slide_m"] = {"mean": _mean(slides), "median": _median(slides)}
+    out["lift_m"] = {"mean": _mean(r["lift_m"] for r in scored)}
+    # Physical metrics belong to a grasp (and hand), not to a trial: average over grasps.
+    per_grasp = {(r["id"], r["hand"]): r for r in scored}.values()
+    out["metrics"] = {
+        m: {
+            "mean": _mean(r.get(m) for r in per_grasp),
+            "median": _median([r.get(m) for r in per_grasp]),
+        }
+        for m in METRICS
+    }
+    out["metrics"]["n_grasps"] = len(per_grasp)
+    out["metrics"]["displacement_unstable"] = sum(
+        1
+        for r in per_grasp
+        if r.get("penetration_cm") is not None and r.get("displacement_cm") is None
+    )
+    return out
+
+
+def _median(values: Iterable[Any]) -> float | None:
+    finite = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    return float(np.median(finite)) if finite else None
+
+
+def summarize(
+    records: Iterable[Mapping[str, Any]],
+    *,
+    hands: Sequence[str],
+    policy: str,
+    protocol: str,
+    seed: int,
+    trials: int,
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Build the ``summary.json`` object from result lines.
+
+    Args:
+        records: Result lines of this run (other hands or trials beyond ``trials`` are
+            ignored).
+        hands: The hands scored ("mano", "shadow").
+        policy: Policy name or path as given.
+        protocol: "semgrasp" or "dgrasp".
+        seed: The run's seed (trial k resets its episode with seed + k).
+        trials: Trials per grasp.
+        extra: More top-level keys (e.g. timing).
+
+    Returns:
+        A JSON-able dict: ``n``, ``successes``, ``success_rate``, ``ci95`` (Wilson 95 %),
+        ``by_object`` and ``by_text`` (each {key: {n, successes, success_rate, ci95}}),
+        ``failures`` (reason -> count), ``max_slide_m``, ``lift_m``, ``metrics`` (mean and
+        median of each of :data:`METRICS` over grasps), ``hand`` ("mano", "shadow" or
+        "both"), ``hands``, ``by_hand`` (the same block per hand), ``policy``, ``protocol``,
+        ``seed``, ``trials``, ``n_grasps``, ``rejected`` / ``errors`` (counts) and
+        ``not_scored`` (their entries, reasons).
+    """
+    hands = list(hands)
+    mine = [
+        r
+        for r in records
+        if r["hand"] in hands and (r["status"] == "rejected" or int(r["trial"]) < trials)
+    ]
+    scored = [r for r in mine if r["status"] == "scored"]
+    unscored = [r for r in mine if r["status"] != "scored"]
+    summary: dict[str, Any] = {
+        "hand": hands[0] if len(hands) == 1 else "both",
+        "hands": hands,
+        "policy": policy,
+        "protocol": protocol,
+        "seed": seed,
+        "trials": trials,
+    }
+    summary.update(_block(scored))
+    summary["n_grasps"] = len({r["id"] for r in scored})
+    summary["by_hand"] = {h: _block([r for r in scored if r["hand"] == h]) for h in hands}
+    # Entries rejected by validation (once, whatever the number of hands), error episodes.
+    summary["rejected"] = len({r["entry"] for r in unscored if r["status"] == "rejected"})
+    summary["errors"] = sum(1 for r in unscored if r["status"] == "error")
+    seen = set()
+    listing = []
+    for r in sorted(
+        unscored, key=lambda r: (r["entry"] if r["entry"] is not None else -1, r["hand"])
+    ):
+        key = (r["entry"], r["id"], r["failure"])
+        if key not in seen:
+            seen.add(key)
+            listing.append(
+                {"entry": r["entry"], "id": r["id"], "status": r["status"], "reason": r["failure"]}
+            )
+    summary["not_scored"] = listing
+    if extra:
+        summary.update(extra)
+    return summary

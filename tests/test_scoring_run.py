@@ -1,0 +1,279 @@
+"""score_grasps and `semgrasp-env score` end to end, on a few grasps of the bundled can."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import REPO
+from scoring_grasps import can_grasps
+
+from semgrasp_env import score_grasps
+from semgrasp_env.cli import main
+from semgrasp_env.cli.score import EXIT_CODES
+from semgrasp_env.envs.physics import PhysicsConfig
+from semgrasp_env.errors import AssetError, ConfigError
+from semgrasp_env.grasp_io import save_grasps
+from semgrasp_env.scoring import ResultsError
+from semgrasp_env.scoring.results import RECORD_FIELDS
+
+FAST = {"workers": 1, "progress": False}
+
+
+def lines(out):
+    return [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
+
+
+def test_scores_writes_the_contract_and_resumes(tmp_path):
+    grasps = can_grasps(3)
+    out = tmp_path / "run"
+    s = score_grasps(grasps, out, pictures=1, **FAST)
+    # summary.json: the stable contract's keys, and the issue's.
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk == json.loads(json.dumps(s))
+    for key in (
+        "n",
+        "success_rate",
+        "ci95",
+        "by_object",
+        "by_text",
+        "hand",
+        "policy",
+        "protocol",
+        "seed",
+        "metrics",
+    ):
+        assert key in on_disk, key
+    assert (s["n"], s["hand"], s["policy"], s["protocol"]) == (3, "mano", "scripted", "semgrasp")
+    assert s["by_object"]["can"]["n"] == 3
+    assert set(s["by_text"]) == {"hold the can", "grab the can from the side"}
+    lo, hi = s["ci95"]
+    assert 0 <= lo <= s["success_rate"] <= hi <= 1
+    for m in ("penetration_cm", "intersection_cm3", "displacement_cm"):
+        assert s["metrics"][m]["mean"] is not None and s["metrics"][m]["mean"] >= 0
+    rows = lines(out)
+    assert len(rows) == 3 and all(list(r) == list(RECORD_FIELDS) for r in rows)
+    for r in rows:
+        assert r["status"] == "scored" and isinstance(r["success"], bool)
+        assert (r["failure"] is None) == r["success"]
+        assert r["hand"] == "mano" and r["policy"] == "scripted" and r["seed"] == 0
+        assert math.isfinite(r["max_slide_m"]) and r["seconds"] > 0
+    # The report and its pictures.
+    report = (out / "report.md").read_text()
+    for png in ("success_by_object", "max_slide", "failures", "physical_metrics"):
+        assert (out / "plots" / f"{png}.png").stat().st_size > 5000
+        assert f"plots/{png}.png" in report
+    pictures = sorted((out / "pictures").glob("*.png"))
+    assert [p.name.split("_")[-1] for p in pictures] == ["lifted.png", "reference.png"]
+    frame = __import__("matplotlib.image").image.imread(pictures[1])
+    assert frame.shape[:2] == (360, 480) and frame[..., :3].std() > 0.05  # not blank
+    assert all(f"pictures/{p.name}" in report for p in pictures)
+    # A rerun resumes: nothing new; more trials add only the new ones.
+    again = score_grasps(grasps, out, pictures=0, **FAST)
+    assert again["episodes_run"] == 0 and len(lines(out)) == 3
+    assert again["success_rate"] == s["success_rate"]
+    more = score_grasps(grasps, out, trials=2, pictures=0, **FAST)
+    assert more["episodes_run"] == 3 and more["n"] == 6
+    rows = lines(out)
+    keys = [(r["id"], r["hand"], r["trial"]) for r in rows]
+    assert len(keys) == len(set(keys)) == 6
+    # The scripted policy and the env are deterministic: trial 1 repeats trial 0.
+    by_key = {(r["id"], r["trial"]): r for r in rows}
+    for g in grasps:
+        assert by_key[(g.id, 0)]["max_slide_m"] == by_key[(g.id, 1)]["max_slide_m"]
+    # Another run in the same folder is refused.
+    with pytest.raises(ResultsError, match="another run"):
+        score_grasps(grasps, out, seed=1, **FAST)
+
+
+def test_partly_malformed_file_scores_the_good_entries(tmp_path, capsys):
+    good = can_grasps(2)
+    path = tmp_path / "grasps.json"
+    save_grasps(path, good)
+    entries = json.loads(path.read_text())
+    bad_shape = dict(entries[0], id="short", hand_pose=entries[0]["hand_pose"][:44])
+    teapot = dict(entries[0], id="tea", object="teapot")
+    mesh = dict(entries[0], id="ghost", object="meshes/ghost.obj")
+    path.write_text(json.dumps([entries[0], bad_shape, teapot, entries[1], mesh]))
+    out = tmp_path / "out"
+    code = main(
+        [
+            "score",
+            str(path),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+            "--pictures",
+            "0",
+            "--no-metrics",
+        ]
+    )
+    captured = capsys.readouterr()
+    assert code == 1, captured.err
+    assert "Traceback" not in captured.out + captured.err
+    rows = lines(out)
+    scored = [r for r in rows if r["status"] == "scored"]
+    rejected = {r["id"]: r for r in rows if r["status"] == "rejected"}
+    assert sorted(r["id"] for r in scored) == ["can0", "can1"]
+    assert [r["entry"] for r in sorted(scored, key=lambda r: r["id"])] == [0, 3]
+    assert set(rejected) == {"short", "tea", "ghost"}
+    assert rejected["short"]["entry"] == 1 and "hand_pose" in rejected["short"]["failure"]
+    assert "teapot" in rejected["tea"]["failure"]  # the missing object is named
+    assert "ghost.obj" in rejected["ghost"]["failure"]
+    assert all(r["failure"].startswith("invalid: ") and not r["success"] for r in rejected.values())
+    assert "teapot" in captured.out  # and shown on screen
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["n"] == 2 and summary["rejected"] == 3 and summary["n_entries"] == 5
+    report = (out / "report.md").read_text()
+    assert "## Not scored" in report and "teapot" in report
+    # A rerun skips both the scored and the rejected entries.
+    assert (
+        main(
+            [
+                "score",
+                str(path),
+                "--out",
+                str(out),
+                "--workers",
+                "1",
+                "--quiet",
+                "--pictures",
+                "0",
+                "--no-metrics",
+            ]
+        )
+        == 1
+    )
+    assert len(lines(out)) == len(rows)
+    # Nothing valid at all: exit 2 with the reasons.
+    path.write_text(json.dumps([teapot]))
+    code = main(["score", str(path), "--out", str(tmp_path / "none"), "--quiet"])
+    assert code == 2 and "teapot" in capsys.readouterr().out
+
+
+def test_unstable_simulation_is_a_recorded_failure(tmp_path):
+    # A nearly massless object, a 10 ms step and one solver iteration blow up at once.
+    physics = PhysicsConfig(timestep=0.01, frame_skip=2, iterations=1, ls_iterations=1)
+    s = score_grasps(
+        can_grasps(2),
+        tmp_path,
+        pictures=0,
+        metrics=False,
+        env_kwargs={"object_mass": 1e-5, "physics": physics},
+        **FAST,
+    )
+    assert s["failures"] == {"unstable": 2} and s["errors"] == 0
+    assert [r["failure"] for r in lines(tmp_path)] == ["unstable", "unstable"]
+    assert "Nan, Inf or huge value" in (tmp_path / "score.log").read_text()
+
+
+def test_an_exception_while_scoring_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch):
+    import semgrasp_env.scoring.worker as worker
+
+    real = worker.run_episode
+
+    def flaky(env, policy, index, seed, **kw):
+        if env.unwrapped.grasps[index].id == "can1":
+            raise RuntimeError("solver exploded")
+        return real(env, policy, index, seed, **kw)
+
+    monkeypatch.setattr(worker, "run_episode", flaky)
+    s = score_grasps(can_grasps(3), tmp_path, pictures=0, metrics=False, **FAST)
+    rows = {r["id"]: r for r in lines(tmp_path)}
+    assert rows["can1"]["status"] == "error"
+    assert rows["can1"]["failure"] == "error: RuntimeError: solver exploded"
+    assert rows["can0"]["status"] == rows["can2"]["status"] == "scored"
+    assert (s["n"], s["errors"]) == (2, 1)
+    assert "solver exploded" in (tmp_path / "score.log").read_text()
+
+
+def test_two_workers_give_the_same_results(tmp_path):
+    grasps = can_grasps(4)
+    a = score_grasps(grasps, tmp_path / "one", pictures=0, **FAST)
+    b = score_grasps(grasps, tmp_path / "two", pictures=0, workers=2, progress=False)
+    strip = [
+        sorted(json.dumps({k: v for k, v in r.items() if k != "seconds"}) for r in lines(d))
+        for d in (tmp_path / "one", tmp_path / "two")
+    ]
+    assert strip[0] == strip[1]
+    assert a["success_rate"] == b["success_rate"] and a["metrics"] == b["metrics"]
+
+
+def test_policy_choices(tmp_path):
+    grasps = can_grasps(1)
+    with pytest.raises(AssetError, match="no trained policy is shipped for the mano hand"):
+        score_grasps(grasps, tmp_path / "a", policy="mano", **FAST)
+    with pytest.raises(ConfigError, match="drives the shadow hand"):
+        score_grasps(grasps, tmp_path / "b", policy="shadow", **FAST)
+    with pytest.raises(AssetError, match="not found"):
+        score_grasps(grasps, tmp_path / "c", policy=tmp_path / "nope.zip", **FAST)
+    with pytest.raises(ConfigError, match="unknown hand"):
+        score_grasps(grasps, tmp_path / "d", hand="left", **FAST)
+    assert not (tmp_path / "a").exists()  # a bad choice fails before any work
+
+
+def test_a_ppo_zip_with_its_vecnormalize_stats_drives_the_hand(tmp_path):
+    """A (tiny, untrained) SB3 PPO model saved with VecNormalize statistics beside it."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from semgrasp_env.scoring.envs import make_env
+
+    grasps = can_grasps(2)
+    venv = VecNormalize(DummyVecEnv([lambda: make_env("mano", grasps)]))
+    venv.obs_rms.mean = np.full(venv.observation_space.shape, 0.25)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=16,
+        batch_size=16,
+        seed=0,
+        device="cpu",
+        policy_kwargs={"net_arch": [8]},
+    )
+    folder = tmp_path / "policy"
+    folder.mkdir()
+    model.save(folder / "model.zip")
+    venv.save(folder / "vecnormalize.pkl")
+    venv.close()
+    s = score_grasps(grasps, tmp_path / "out", policy=folder, pictures=0, metrics=False, **FAST)
+    assert s["n"] == 2 and s["errors"] == 0 and s["policy"] == str(folder)
+    # The statistics are applied: the normaliser the policy holds is the saved one.
+    from semgrasp_env.scoring.policy import load_policy, resolve_policy
+
+    env = make_env("mano", grasps)
+    policy = load_policy(resolve_policy(folder, "mano"), env)
+    assert policy.obs_normalizer.obs_rms.mean[0] == pytest.approx(0.25)
+    obs, _ = env.reset(seed=0, options={"grasp_index": 0})
+    a1, _ = policy.predict(obs, deterministic=True)
+    a2, _ = policy.predict(obs, deterministic=True)
+    assert a1.shape == env.action_space.shape and np.array_equal(a1, a2)
+    env.close()
+
+
+def test_exit_codes_are_documented(capsys):
+    with pytest.raises(SystemExit):
+        main(["score", "--help"])
+    text = capsys.readouterr().out
+    for code, meaning in EXIT_CODES.items():
+        assert f"{code}" in text and meaning.split()[0] in text
+    readme = (REPO / "README.md").read_text()
+    assert "semgrasp-env score" in readme and "130" in readme
+
+
+def test_demo_scores_the_bundled_default_or_names_what_is_missing(tmp_path, capsys):
+    bundled = REPO / "assets" / "grasps" / "default.npz"
+    code = main(
+        ["demo", "--limit", "2", "--workers", "1", "--pictures", "0", "--out", str(tmp_path)]
+    )
+    captured = capsys.readouterr()
+    if bundled.exists():
+        assert code == 0, captured.err
+        assert "success" in captured.out and "policy " in captured.out
+        assert json.loads((tmp_path / "summary.json").read_text())["n"] == 2
+    else:  # the bundled set is made by another part of the project
+        assert code == 2 and "default.npz" in captured.err
