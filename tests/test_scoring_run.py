@@ -277,3 +277,24 @@ def test_demo_scores_the_bundled_default_or_names_what_is_missing(tmp_path, caps
         assert json.loads((tmp_path / "summary.json").read_text())["n"] == 2
     else:  # the bundled set is made by another part of the project
         assert code == 2 and "default.npz" in captured.err
+
+
+def test_both_hands_are_scored_and_reported_apart(tmp_path, monkeypatch):
+    # Until SemGrasp/ShadowLift-v0 is registered, stand the MANO env in for "shadow" to
+    # check the per-hand bookkeeping (in-process: the patch does not reach spawned workers).
+    from semgrasp_env.scoring import envs
+
+    monkeypatch.setitem(envs.HAND_ENV_IDS, "shadow", envs.HAND_ENV_IDS["mano"])
+    s = score_grasps(can_grasps(2), tmp_path, hand="both", metrics=False, pictures=1, **FAST)
+    assert s["hand"] == "both" and s["hands"] == ["mano", "shadow"] and s["n"] == 4
+    assert {h: b["n"] for h, b in s["by_hand"].items()} == {"mano": 2, "shadow": 2}
+    rows = lines(tmp_path)
+    assert sorted((r["hand"], r["id"]) for r in rows) == [
+        ("mano", "can0"),
+        ("mano", "can1"),
+        ("shadow", "can0"),
+        ("shadow", "can1"),
+    ]
+    report = (tmp_path / "report.md").read_text()
+    assert "## By object (mano)" in report and "## By object (shadow)" in report
+    assert len(list((tmp_path / "pictures").glob("shadow_*.png"))) == 2

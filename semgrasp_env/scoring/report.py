@@ -35,6 +35,12 @@ def _figure(w: float, h: float):
     return Figure(figsize=(w, h), dpi=100, layout="constrained")
 
 
+def _integer_ticks():
+    from matplotlib.ticker import MaxNLocator
+
+    return MaxNLocator(integer=True)
+
+
 def _scored(records: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
     return [r for r in records if r["status"] == "scored"]
 
@@ -72,7 +78,7 @@ def plot_success_by_object(summary: Mapping[str, Any], path: Path) -> None:
         else "Success by object (nothing scored)"
     )
     if len(hands) > 1:
-        ax.legend(loc="lower right")
+        fig.legend(loc="outside lower center", ncols=len(hands))
     fig.savefig(path)
 
 
@@ -98,6 +104,7 @@ def plot_max_slide(
     )
     ax.set_xlabel(f"largest slide of the object relative to the hand (cm; last bin: >= {top:g})")
     ax.set_ylabel("episodes")
+    ax.yaxis.set_major_locator(_integer_ticks())
     ax.set_title("Slide distribution")
     ax.legend()
     fig.savefig(path)
@@ -121,8 +128,9 @@ def plot_failures(summary: Mapping[str, Any], path: Path) -> None:
         ax.set_yticks(np.arange(len(reasons)), reasons)
         ax.invert_yaxis()
         ax.set_xlabel("episodes")
+        ax.xaxis.set_major_locator(_integer_ticks())
         if len(hands) > 1:
-            ax.legend()
+            fig.legend(loc="outside lower center", ncols=len(hands))
     ax.set_title("Failure reasons")
     fig.savefig(path)
 
@@ -147,6 +155,8 @@ def plot_physical_metrics(records: Sequence[Mapping[str, Any]], path: Path) -> N
             ax.text(0.5, 0.5, "not measured", ha="center", va="center", transform=ax.transAxes)
         ax.set_xlabel(labels[m])
     axes[0].set_ylabel("grasps")
+    for ax in axes:
+        ax.yaxis.set_major_locator(_integer_ticks())
     fig.savefig(path)
 
 
@@ -289,6 +299,6 @@ def write_report(
     ]
     path = out_dir / REPORT_NAME
     tmp = path.with_suffix(".md.tmp")
-    tmp.write_text("\n".join(L), encoding="utf-8")
+    tmp.write_text("\n".join(L) + "\n", encoding="utf-8")
     os.replace(tmp, path)
     return path

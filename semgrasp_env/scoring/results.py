@@ -39,7 +39,8 @@ RESULTS_NAME = "results.jsonl"
 MANIFEST_NAME = "run.json"
 
 #: Fields of every line, in the order they are written. Lengths in metres unless the name
-#: says otherwise (``_cm``, ``_cm3``); ``seconds`` is wall time of the episode.
+#: says otherwise (``_cm``, ``_cm3``); ``seconds`` is the wall time of the item (the
+#: episode, plus the physical metrics on a grasp's first trial in a worker).
 RECORD_FIELDS = (
     "id",  # grasp id (for a rejected entry without a readable id: "entry<N>")
     "entry",  # position of the grasp in its file (0-based)

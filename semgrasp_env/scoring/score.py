@@ -333,9 +333,9 @@ def _run(job, chunks, workers, store, total, progress) -> int:
             if record["status"] == "scored":
                 n += 1
                 held += bool(record["success"])
-            bar.update(1)
             if n:
                 bar.set_postfix_str(f"held {held}/{n} ({100 * held / n:.0f} %)", refresh=False)
+            bar.update(1)
     finally:
         bar.close()
     return ran

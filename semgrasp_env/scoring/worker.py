@@ -94,29 +94,40 @@ def error_record(job: Job, index: int, hand: str, trial: int, message: str) -> d
     }
 
 
-def configure_logging(log_path: str | None) -> logging.Handler | None:
+_LOGGERS = ("semgrasp_env.mujoco", "semgrasp_env.scoring")
+
+
+class _LogRoute(NamedTuple):
+    handler: logging.Handler
+    previous: tuple[tuple[bool, int], ...]  # (propagate, level) of each logger before
+
+
+def configure_logging(log_path: str | None) -> _LogRoute | None:
     """Send MuJoCo warnings and scoring tracebacks to ``log_path`` (not the terminal)."""
     if log_path is None:
         return None
     handler = logging.FileHandler(log_path, encoding="utf-8")
     handler.setFormatter(logging.Formatter("%(asctime)s %(process)d %(name)s: %(message)s"))
-    for name in ("semgrasp_env.mujoco", "semgrasp_env.scoring"):
+    previous = []
+    for name in _LOGGERS:
         log = logging.getLogger(name)
+        previous.append((log.propagate, log.level))
         log.addHandler(handler)
         log.propagate = False
         log.setLevel(logging.INFO)
-    return handler
+    return _LogRoute(handler, tuple(previous))
 
 
-def remove_logging(handler: logging.Handler | None) -> None:
+def remove_logging(route: _LogRoute | None) -> None:
     """Undo :func:`configure_logging`."""
-    if handler is None:
+    if route is None:
         return
-    for name in ("semgrasp_env.mujoco", "semgrasp_env.scoring"):
+    for name, (propagate, level) in zip(_LOGGERS, route.previous, strict=True):
         log = logging.getLogger(name)
-        log.removeHandler(handler)
-        log.propagate = True
-    handler.close()
+        log.removeHandler(route.handler)
+        log.propagate = propagate
+        log.setLevel(level)
+    route.handler.close()
 
 
 class _Slot(NamedTuple):
