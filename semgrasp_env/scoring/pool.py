@@ -170,9 +170,10 @@ def _check_started(procs, ready: set[int]) -> None:
     for p in procs:
         if p.pid is not None and not p.is_alive() and p.pid not in ready and p.exitcode:
             raise SemGraspError(
-                f"a scoring worker process failed to start (exit code {p.exitcode}). Worker "
-                "processes are started with 'spawn', which re-imports your main script: call "
-                'score_grasps under `if __name__ == "__main__":`, or pass workers=1'
+                f"a scoring worker process failed to start (exit code {p.exitcode}; its own "
+                "error is printed above). Workers are started with 'spawn', which re-imports "
+                "the main script: from a script, call score_grasps under "
+                '`if __name__ == "__main__":`, or pass workers=1'
             )
 
 
