@@ -28,7 +28,10 @@ from semgrasp_env.paths import asset_path
 
 SETTINGS = {
     "default": {},
+    "elliptic": {"physics": {"cone": "elliptic"}},
+    "elliptic, impratio 3": {"physics": {"cone": "elliptic", "impratio": 3.0}},
     "elliptic, impratio 10": {"physics": {"cone": "elliptic", "impratio": 10.0}},
+    "object friction 1.2": {"env": {"friction": 1.2}},
     "noslip 5": {"physics": {"noslip_iterations": 5}},
     "condim 3": {"hand": {"condim": 3}},
     "condim 6": {"hand": {"condim": 6}},
@@ -54,9 +57,9 @@ def run(hand: str, grasps, setting: dict) -> dict:
     physics = dataclasses.replace(PhysicsConfig(), **setting.get("physics", {}))
     if hand == "mano":
         config = dataclasses.replace(ManoHandConfig(), **setting.get("hand", {}))
-        env = MANOLiftEnv(grasps, physics=physics, hand_config=config)
+        env = MANOLiftEnv(grasps, physics=physics, hand_config=config, **setting.get("env", {}))
     else:
-        env = ShadowLiftEnv(grasps, physics=physics)
+        env = ShadowLiftEnv(grasps, physics=physics, **setting.get("env", {}))
     controller = ScriptedGrasp(env, squeeze=setting.get("squeeze", 0.3))
     results, steps, t = [], 0, 0.0
     for i in range(len(grasps)):
