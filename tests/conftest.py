@@ -9,8 +9,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
-# MuJoCo picks its OpenGL backend when it is first imported (test collection), so headless
-# rendering must be chosen here, before any test module imports semgrasp_env.
+# Headless rendering: must be chosen before mujoco is first imported.
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 
 
@@ -22,7 +21,6 @@ def _isolated_dirs(tmp_path_factory):
     old_env = {k: os.environ.get(k) for k in ("SEMGRASP_ENV_CACHE", "SEMGRASP_ENV_DATA")}
     os.environ["SEMGRASP_ENV_CACHE"] = str(root / "cache")
     os.environ["SEMGRASP_ENV_DATA"] = str(root / "data")
-    os.environ.setdefault("MUJOCO_GL", "osmesa")
     old_cwd = os.getcwd()
     os.chdir(root)
     yield root
