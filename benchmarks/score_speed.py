@@ -32,8 +32,6 @@ import mujoco
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-# benchmarks/retarget.py would shadow the retarget package: keep this folder off the path.
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent]
 
 
 def _grasps(path: str | None, n: int):
@@ -57,14 +55,14 @@ def _grasps(path: str | None, n: int):
     return grasps, source
 
 
-def physics_limit(grasps) -> tuple[float, int, int]:
+def physics_limit(grasps, hand: str = "mano") -> tuple[float, int, int]:
     """(raw mj_step rate per second, physics steps and env steps of a full episode) on the
     first grasp's scene, from a state the scripted controller reaches half-way through its
     close (hand on the object, contacts active)."""
     from semgrasp_env.controllers import ScriptedGrasp
     from semgrasp_env.scoring.envs import make_env
 
-    env = make_env("mano", grasps[:1])
+    env = make_env(hand, grasps[:1])
     base = env.unwrapped
     controller = ScriptedGrasp(env)
     obs, _ = env.reset(seed=0, options={"grasp_index": 0})
@@ -90,12 +88,13 @@ def main() -> None:
     parser.add_argument("--grasps", default=None, help="grasp file (default: bundled set)")
     parser.add_argument("--n", type=int, default=60, help="grasps scored per run")
     parser.add_argument("--workers", type=int, nargs="+", default=[2])
+    parser.add_argument("--hand", choices=("mano", "shadow"), default="mano")
     args = parser.parse_args()
 
     grasps, source = _grasps(args.grasps, args.n)
-    rate, steps, steps_full = physics_limit(grasps)
+    rate, steps, steps_full = physics_limit(grasps, args.hand)
     per_core = rate / steps
-    print(f"grasps: {len(grasps)} from {source}")
+    print(f"grasps: {len(grasps)} from {source}; hand {args.hand}, scripted policy")
     print(
         f"raw mj_step: {rate:,.0f} steps/s on one core; a full episode is {steps} physics "
         f"steps -> physics limit {per_core:.1f} grasps/s per core"
@@ -108,8 +107,8 @@ def main() -> None:
     for workers in args.workers:
         for metrics in (True, False):
             small = grasps[: 2 * workers]
-            t_small, _ = _timed(small, workers, metrics)
-            t_full, s = _timed(grasps, workers, metrics)
+            t_small, _ = _timed(small, workers, metrics, args.hand)
+            t_full, s = _timed(grasps, workers, metrics, args.hand)
             gps = len(grasps) / t_full
             marginal = (len(grasps) - len(small)) / max(t_full - t_small, 1e-9)
             fixed = max(0.0, t_full - len(grasps) / marginal)
@@ -119,7 +118,7 @@ def main() -> None:
                 f"{workers:>7} {'on' if metrics else 'off':>7} {gps:>9.1f} {marginal:>9.1f} "
                 f"{limit:>7.1f} {marginal / limit:>6.2f} {fixed:>7.1f} {held:>5.0f}%"
             )
-    steps = _episode_steps(grasps[: min(len(grasps), 12)])
+    steps = _episode_steps(grasps[: min(len(grasps), 12)], args.hand)
     print()
     print(
         f"grasps/s: end to end (call to return); marginal: the rate once running, from a "
@@ -131,25 +130,27 @@ def main() -> None:
     print("Measured on a machine shared with other jobs: rerun on a quiet one before quoting.")
 
 
-def _timed(grasps, workers: int, metrics: bool):
+def _timed(grasps, workers: int, metrics: bool, hand: str):
     from semgrasp_env import score_grasps
 
     with tempfile.TemporaryDirectory() as out:
         t = time.perf_counter()
-        s = score_grasps(grasps, out, workers=workers, metrics=metrics, pictures=0, progress=False)
+        s = score_grasps(
+            grasps, out, hand=hand, workers=workers, metrics=metrics, pictures=0, progress=False
+        )
         wall = time.perf_counter() - t
         rows = [json.loads(x) for x in (Path(out) / "results.jsonl").open()]
     assert len(rows) == len(grasps)
     return wall, s
 
 
-def _episode_steps(grasps) -> float:
+def _episode_steps(grasps, hand: str) -> float:
     """Mean environment steps per episode of the scripted controller on ``grasps``."""
     from semgrasp_env.controllers import ScriptedGrasp
     from semgrasp_env.scoring.envs import make_env
     from semgrasp_env.scoring.episode import run_episode
 
-    env = make_env("mano", grasps)
+    env = make_env(hand, grasps)
     controller = ScriptedGrasp(env)
     steps = [run_episode(env, controller, i, 0).steps for i in range(len(grasps))]
     env.close()

@@ -1,6 +1,6 @@
 """Does scoring tell good grasps from broken ones? The bundled grasps against perturbed copies.
 
-For each hand (``mano``, and ``shadow`` once its environment exists) it scores, with the
+For each hand (``mano``, ``shadow``) it scores, with the
 scripted policy (or ``--policy``):
 
 - the bundled default grasps (``assets/grasps/default.npz``, or ``--grasps FILE``);
@@ -26,8 +26,6 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-# benchmarks/retarget.py would shadow the retarget package: keep this folder off the path.
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent]
 
 #: Perturbations: name -> keyword arguments of ``perturb``.
 PERTURBATIONS = {

@@ -279,13 +279,8 @@ def test_demo_scores_the_bundled_default_or_names_what_is_missing(tmp_path, caps
         assert code == 2 and "default.npz" in captured.err
 
 
-def test_both_hands_are_scored_and_reported_apart(tmp_path, monkeypatch):
-    # Until SemGrasp/ShadowLift-v0 is registered, stand the MANO env in for "shadow" to
-    # check the per-hand bookkeeping (in-process: the patch does not reach spawned workers).
-    from semgrasp_env.scoring import envs
-
-    monkeypatch.setitem(envs.HAND_ENV_IDS, "shadow", envs.HAND_ENV_IDS["mano"])
-    s = score_grasps(can_grasps(2), tmp_path, hand="both", metrics=False, pictures=1, **FAST)
+def test_both_hands_are_scored_and_reported_apart(tmp_path):
+    s = score_grasps(can_grasps(2), tmp_path, hand="both", pictures=1, **FAST)
     assert s["hand"] == "both" and s["hands"] == ["mano", "shadow"] and s["n"] == 4
     assert {h: b["n"] for h, b in s["by_hand"].items()} == {"mano": 2, "shadow": 2}
     rows = lines(tmp_path)
@@ -295,6 +290,10 @@ def test_both_hands_are_scored_and_reported_apart(tmp_path, monkeypatch):
         ("shadow", "can0"),
         ("shadow", "can1"),
     ]
+    # The hands differ: their own geometry gives their own metrics and episodes.
+    by = {(r["hand"], r["id"]): r for r in rows}
+    assert by[("mano", "can0")]["penetration_cm"] != by[("shadow", "can0")]["penetration_cm"]
+    assert by[("shadow", "can0")]["reference_residual_m"] > 0  # retargeted, not exact
     report = (tmp_path / "report.md").read_text()
     assert "## By object (mano)" in report and "## By object (shadow)" in report
     assert len(list((tmp_path / "pictures").glob("shadow_*.png"))) == 2

@@ -171,7 +171,7 @@ class PhysicalProbe:
         # They are private; this is the one place scoring reaches into the environment.
         env = self.env
         grasp = env.grasps[index]
-        R, t, ref, _, _ = env._place(index)
+        R, t, ref = env._place(index)[:3]
         return env._scene_for(grasp.object), R, t, ref
 
     def _state(self, scene) -> tuple[mujoco.MjData, GeomSolids]:
