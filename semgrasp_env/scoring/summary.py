@@ -147,6 +147,11 @@ def summarize(
         for r in records
         if r["hand"] in hands and (r["status"] == "rejected" or int(r["trial"]) < trials)
     ]
+    # A fixed order (not the order workers finished in) makes the sums, hence the
+    # summary, identical whatever the number of workers.
+    mine.sort(
+        key=lambda r: (str(r["hand"]), str(r["id"]), -1 if r["trial"] is None else r["trial"])
+    )
     scored = [r for r in mine if r["status"] == "scored"]
     unscored = [r for r in mine if r["status"] != "scored"]
     summary: dict[str, Any] = {
