@@ -17,7 +17,7 @@ import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import gymnasium as gym
 import mujoco
@@ -41,12 +41,34 @@ from semgrasp_env.grasp_io import load_grasps
 from semgrasp_env.mano.kinematics import palm_normal
 from semgrasp_env.paths import asset_path
 
-__all__ = ["CLEARANCE_M", "CONTACT_DISTANCE_M", "LiftEnv"]
+__all__ = ["CLEARANCE_M", "CONTACT_DISTANCE_M", "LiftEnv", "Placement"]
 
 #: Gap between the table top and the lowest point of object and hand-at-reference (m).
 CLEARANCE_M = 0.001
 #: A hand link within this distance of the object at the reference is a reference contact.
 CONTACT_DISTANCE_M = 0.003
+
+
+class Placement(NamedTuple):
+    """Where the lift test puts a grasp pair (see :meth:`LiftEnv.placement`).
+
+    Attributes:
+        scene: The compiled scene of the grasp's object.
+        R: Rotation (3, 3) from the object frame to the world (palm down).
+        t: World position (3,) of the object frame's origin (on the table).
+        reference: The hand at the reference grasp (world qpos, residual).
+        reference_contacts: 1 for each contact link within 3 mm of the object there.
+        wrist_rotation: World rotation (3, 3) of the wrist body at the reference.
+        goal_keypoints: The hand's keypoint sites at the reference, object frame (K, 3).
+    """
+
+    scene: LiftScene
+    R: NDArray[np.float64]
+    t: NDArray[np.float64]
+    reference: HandReference
+    reference_contacts: NDArray[np.float64]
+    wrist_rotation: NDArray[np.float64]
+    goal_keypoints: NDArray[np.float64]
 
 
 def _resolve_grasps(grasps) -> list[ReferenceGrasp]:
@@ -208,8 +230,13 @@ class LiftEnv(gym.Env, EzPickle):
         return self._scenes[object_name]
 
     # ------------------------------------------------------------------ placement
-    def _place(self, index: int) -> tuple:
-        """Placement of grasp ``index``: object pose, hand reference, contact links."""
+    def placement(self, index: int) -> Placement:
+        """Return (and cache) the :class:`Placement` of grasp ``index``.
+
+        Computed once per grasp: the palm-down rotation, the table clearance, the hand's
+        reference qpos (for the Shadow hand: the retargeted grasp), the reference contact
+        links and goal keypoints. Leaves the scene's data to be reset.
+        """
         if index in self._references:
             return self._references[index]
         grasp = self.grasps[index]
@@ -242,7 +269,7 @@ class LiftEnv(gym.Env, EzPickle):
                 if dist < CONTACT_DISTANCE_M:
                     near[scene.link_of_geom[g]] = 1.0
                     break
-        placed = (R, t, ref, near, wrist_rot, goal)
+        placed = Placement(scene, R, t, ref, near, wrist_rot, goal)
         self._references[index] = placed
         return placed
 
@@ -264,7 +291,9 @@ class LiftEnv(gym.Env, EzPickle):
         self._scene = self._scene_for(grasp.object)
         if self._scene is not previous:
             self._close_renderer()
-        R, t, ref, near, self._wrist_rot_ref, self._goal_object = self._place(index)
+        placed = self.placement(index)
+        R, t, ref, near = placed.R, placed.t, placed.reference, placed.reference_contacts
+        self._wrist_rot_ref, self._goal_object = placed.wrist_rotation, placed.goal_keypoints
         scene, m, d = self._scene, self._scene.model, self._scene.data
         self._R_obj0, self._t_obj0 = R, t
         self._ref = ref

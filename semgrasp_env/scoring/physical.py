@@ -166,13 +166,10 @@ class PhysicalProbe:
         self._data: dict[int, tuple[mujoco.MjData, GeomSolids]] = {}
 
     def _reference(self, index: int):
-        # The placement of the lift test (palm-down rotation R, offset t onto the table,
-        # hand reference) and the compiled scene: LiftEnv's `_place` and `_scene_for`.
-        # They are private; this is the one place scoring reaches into the environment.
-        env = self.env
-        grasp = env.grasps[index]
-        R, t, ref = env._place(index)[:3]
-        return env._scene_for(grasp.object), R, t, ref
+        # The placement of the lift test: palm-down rotation R, offset t onto the table,
+        # hand reference, and the compiled scene.
+        placed = self.env.placement(index)
+        return placed.scene, placed.R, placed.t, placed.reference
 
     def _state(self, scene) -> tuple[mujoco.MjData, GeomSolids]:
         key = id(scene.model)
