@@ -2,7 +2,8 @@
 
 Runs the scripted controller over a grasp set under several MuJoCo settings and hand
 parameters and prints, per setting: lift success, median and 90th-percentile slide of the
-held objects, the share of "unstable" episodes and physics steps/s. Also checks the two
+held objects, the share of "unstable" episodes and speed (simulated seconds per second on
+one core, episodes only). Also checks the two
 sanity cases of the issue on the same grasps: with the wrist moved 5 cm off the reference
 (away from the object along the palm normal), lifts must fail.
 
@@ -26,20 +27,24 @@ from semgrasp_env.mano.kinematics import palm_normal
 from semgrasp_env.mano.model import ManoHandConfig
 from semgrasp_env.paths import asset_path
 
+PYRAMIDAL = {"cone": "pyramidal", "impratio": 1.0}
 SETTINGS = {
-    "default": {},
-    "elliptic": {"physics": {"cone": "elliptic"}},
-    "elliptic, impratio 3": {"physics": {"cone": "elliptic", "impratio": 3.0}},
-    "elliptic, impratio 10": {"physics": {"cone": "elliptic", "impratio": 10.0}},
+    "default (elliptic, imp 10)": {},
+    "pyramidal": {"physics": PYRAMIDAL},
+    "pyramidal, noslip 5": {"physics": {**PYRAMIDAL, "noslip_iterations": 5}},
+    "elliptic, impratio 1": {"physics": {"impratio": 1.0}},
+    "elliptic, impratio 3": {"physics": {"impratio": 3.0}},
+    "elliptic, impratio 5": {"physics": {"impratio": 5.0}},
+    "20 iterations": {"physics": {"iterations": 20, "ls_iterations": 10}},
+    "dt 4 ms, frame_skip 5": {"physics": {"timestep": 0.004, "frame_skip": 5}},
+    "frame_skip 20": {"physics": {"frame_skip": 20}},
     "object friction 1.2": {"env": {"friction": 1.2}},
-    "noslip 5": {"physics": {"noslip_iterations": 5}},
     "condim 3": {"hand": {"condim": 3}},
     "condim 6": {"hand": {"condim": 6}},
     "finger kp 1": {"hand": {"finger_kp": 1.0}},
     "finger kp 4": {"hand": {"finger_kp": 4.0, "finger_force": 3.0}},
     "squeeze 0.1": {"squeeze": 0.1},
     "squeeze 0.6": {"squeeze": 0.6},
-    "frame_skip 20": {"physics": {"frame_skip": 20}},
 }
 
 
@@ -81,7 +86,7 @@ def run(hand: str, grasps, setting: dict) -> dict:
         "slide_median_cm": 100 * np.median(held),
         "slide_p90_cm": 100 * np.percentile(held, 90),
         "unstable": np.mean([r["failure"] == "unstable" for r in results]),
-        "steps_per_s": steps * env.frame_skip / t,
+        "sim_per_s": steps * env.dt / t,
     }
 
 
@@ -97,7 +102,7 @@ def main() -> None:
     print(f"{len(grasps)} grasps from {path}, hand {args.hand}")
     print(
         f"{'setting':<24} {'success':>8} {'slide med cm':>13} {'p90 cm':>7} "
-        f"{'unstable':>9} {'phys steps/s':>13}"
+        f"{'unstable':>9} {'sim s / s':>10}"
     )
     for name, setting in SETTINGS.items():
         if args.only and name not in args.only:
@@ -107,10 +112,10 @@ def main() -> None:
         r = run(args.hand, grasps, setting)
         print(
             f"{name:<24} {100 * r['success']:7.1f}% {r['slide_median_cm']:13.2f} "
-            f"{r['slide_p90_cm']:7.2f} {100 * r['unstable']:8.1f}% {r['steps_per_s']:13.0f}"
+            f"{r['slide_p90_cm']:7.2f} {100 * r['unstable']:8.1f}% {r['sim_per_s']:10.1f}"
         )
     r = run(args.hand, backed_off(grasps), {})
-    print(f"{'default, wrist +5 cm':<24} {100 * r['success']:7.1f}%   (must fail)")
+    print(f"{'default, wrist 5 cm off':<28} {100 * r['success']:7.1f}%   (must fail)")
 
 
 if __name__ == "__main__":

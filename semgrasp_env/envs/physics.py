@@ -41,8 +41,8 @@ class PhysicsConfig:
 
     timestep: float = 0.002
     frame_skip: int = 10
-    cone: str = "pyramidal"
-    impratio: float = 1.0
+    cone: str = "elliptic"
+    impratio: float = 10.0
     iterations: int = 50
     ls_iterations: int = 20
     noslip_iterations: int = 0
