@@ -10,8 +10,9 @@ grasp (fingers closer than 3 mm, palm contact).
 
 Part "bundled": for ``assets/grasps/default.npz`` and ``heldout.npz``, prints per object the
 contact figures of the grasps and the scripted lift success (MANOLiftEnv +
-ScriptedGrasp) under the environment's default physics and under elliptic friction cones
-with impratio 10 (the synthesiser's lift check), and for degraded copies (3 cm offset;
+ScriptedGrasp) under the environment's default physics (elliptic cones, impratio 10, as the
+synthesiser's lift check) and under pyramidal cones with impratio 1, and for degraded
+copies (3 cm offset in a random direction;
 3 cm backwards along the palm normal; fingers opened half way) that should fail.
 """
 
@@ -72,8 +73,8 @@ def part_bundled() -> None:
     from semgrasp_env.synthesis import annotate, load_target, perturb
 
     settings = {
-        "default physics": PhysicsConfig(),
-        "elliptic/impratio 10": PhysicsConfig(cone="elliptic", impratio=10.0),
+        "env default physics": PhysicsConfig(),
+        "pyramidal/impratio 1": PhysicsConfig(cone="pyramidal", impratio=1.0),
     }
     for set_name in ("default", "heldout"):
         grasps = load_grasps(asset_path("grasps", f"{set_name}.npz"))
