@@ -115,8 +115,8 @@ class SynthesisConfig:
     max_penetration_m: float = 0.005
     min_fingers: int = 3
     require_thumb: bool = True
-    target_depth_m: float = 0.0035
-    penetration_tolerance_m: float = 0.004
+    target_depth_m: float = 0.0015
+    penetration_tolerance_m: float = 0.002
     palm_penetration_tolerance_m: float = 0.0005
     friction: float = 0.5
     max_gravity_residual: float = 0.25
