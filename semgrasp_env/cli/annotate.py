@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     grasps = load_grasps(args.grasps)
     targets = {}
     rows = []
-    print(f"{'grasp':<22} {'fingers':<24} {'palm':<5} {'part':<8} {'pen mm':>6}  text")
+    print(f"{'grasp':<22} {'fingers':<30} {'palm':<5} {'part':<8} {'pen mm':>6}  text")
     for g in grasps:
         if g.object not in targets:
             targets[g.object] = load_target(g.object)
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         fingers = ",".join(a.fingers) or "-"
         part = a.parts[0] if a.parts else "-"
         print(
-            f"{a.id:<22} {fingers:<24} {'yes' if a.palm else 'no':<5} {part:<8} "
+            f"{a.id:<22} {fingers:<30} {'yes' if a.palm else 'no':<5} {part:<8} "
             f"{1000 * a.penetration_m:6.1f}  {a.text}"
         )
     if args.out:
