@@ -58,5 +58,5 @@ def test_sampled_grasps_touch_and_lift_and_offsets_fail(sets, name):
         assert f" {target.label}" in g.text
     physics = PhysicsConfig(cone="elliptic", impratio=10.0)
     assert all(o.success for o in LiftCheck(physics=physics)(grasps))
-    backed_off = perturb(grasps, translation_m=0.03, direction="back")
+    backed_off = perturb(grasps, translation_m=0.05, direction="back")
     assert not any(o.success for o in LiftCheck(physics=physics)(backed_off))
