@@ -24,6 +24,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import mujoco
+import numpy as np
 
 import semgrasp_env  # noqa: F401
 from semgrasp_env.controllers import ScriptedGrasp
@@ -59,13 +60,17 @@ def grasp_file() -> Path:
 
 
 def measure(env_id: str, episodes: int) -> dict:
+    """Each episode twice, back to back (so machine load hits both alike): through the
+    env, then its recorded controls replayed with bare mj_step from the same reset state."""
     env = gym.make(env_id, grasps=str(grasp_file()))
     u = env.unwrapped
     controller = ScriptedGrasp(env)
     n_grasps = len(u.grasps)
-    env_time, steps, episodes_log = 0.0, 0, []
+    env_time = raw_time = 0.0
+    steps = 0
     for ep in range(episodes):
-        obs, _ = env.reset(seed=ep, options={"grasp_index": ep % n_grasps})
+        options = {"grasp_index": ep % n_grasps}
+        obs, _ = env.reset(seed=ep, options=options)
         controls, active = [], []
         done = False
         while not done:
@@ -77,10 +82,8 @@ def measure(env_id: str, episodes: int) -> dict:
             active.append(u.data.eq_active.copy())
             steps += 1
             done = terminated or truncated
-        episodes_log.append((ep, controls, active))
-    raw_time = 0.0
-    for ep, controls, active in episodes_log:
-        env.reset(seed=ep, options={"grasp_index": ep % n_grasps})
+        final = u.data.qpos.copy()
+        env.reset(seed=ep, options=options)
         m, d = u.model, u.data
         t0 = time.perf_counter()
         for ctrl, eq in zip(controls, active, strict=True):
@@ -88,6 +91,8 @@ def measure(env_id: str, episodes: int) -> dict:
             d.ctrl[:] = ctrl
             mujoco.mj_step(m, d, nstep=u.frame_skip)
         raw_time += time.perf_counter() - t0
+        if not np.allclose(d.qpos, final, atol=1e-6):
+            raise RuntimeError(f"{env_id}: the replay of episode {ep} diverged from the env")
     env.close()
     physics_steps = steps * u.frame_skip
     return {

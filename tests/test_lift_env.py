@@ -176,9 +176,30 @@ def test_placement_turns_the_palm_down_with_1_mm_clearance():
     lowest = min(lowest_geom_z(m, d, scene.hand_geoms), lowest_geom_z(m, d, scene.object_geoms))
     assert lowest == pytest.approx(0.001, abs=1e-6)  # the table top is at z = 0
     # The goal keypoints, carried by the object, start on the hand-at-reference keypoints.
-    goal = env._goal_object @ d.xmat[scene.object_body].reshape(3, 3).T + d.xpos[scene.object_body]
-    np.testing.assert_allclose(goal, keypoints, atol=1e-9)
+    np.testing.assert_allclose(d.site_xpos[scene.goal_sites], keypoints, atol=1e-9)
     env.close()
+
+
+def test_observation_matches_a_direct_computation(env):
+    """The sensor-based observation equals the same quantities computed from the state."""
+    u = env.unwrapped
+    controller = ScriptedGrasp(env)
+    obs, _ = env.reset(seed=0)
+    for _ in range(70):  # into the lift: the object moves with the hand
+        obs, *_ = env.step(controller(obs))
+    scene, d, L = u._scene, u.data, u.layout
+    w, b = scene.wrist_body, scene.object_body
+    p_w, R_w = d.xpos[w], d.xmat[w].reshape(3, 3)
+    p_o, R_o = d.xpos[b], d.xmat[b].reshape(3, 3)
+    kp_error = (d.site_xpos[scene.goal_sites] - d.site_xpos[scene.keypoint_sites]) @ R_w
+    np.testing.assert_allclose(obs[L["keypoint_error"]], kp_error.ravel(), atol=1e-9)
+    np.testing.assert_allclose(obs[L["object_pos"]], (p_o - p_w) @ R_w, atol=1e-9)
+    np.testing.assert_allclose(obs[L["object_rot"]], (R_w.T @ R_o)[:, :2].T.ravel(), atol=1e-9)
+    target = u._wrist_pos_ref + u._target[:3] - u._ref.qpos[:3]
+    np.testing.assert_allclose(obs[L["wrist_error"]][:3], (target - p_w) @ R_w, atol=1e-9)
+    q = d.qpos[scene.hand_qpos]
+    np.testing.assert_allclose(obs[L["finger_error"]], u._ref.qpos[6:] - q[6:])
+    assert obs[L["phase"]].tolist() == [0, 0, 1, 0]
 
 
 def test_dgrasp_protocol_drops_the_table_and_holds_the_wrist():

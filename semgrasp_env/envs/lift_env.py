@@ -59,6 +59,7 @@ class Placement(NamedTuple):
         reference: The hand at the reference grasp (world qpos, residual).
         reference_contacts: 1 for each contact link within 3 mm of the object there.
         wrist_rotation: World rotation (3, 3) of the wrist body at the reference.
+        wrist_position: World position (3,) of the wrist body at the reference.
         goal_keypoints: The hand's keypoint sites at the reference, object frame (K, 3).
     """
 
@@ -68,6 +69,7 @@ class Placement(NamedTuple):
     reference: HandReference
     reference_contacts: NDArray[np.float64]
     wrist_rotation: NDArray[np.float64]
+    wrist_position: NDArray[np.float64]
     goal_keypoints: NDArray[np.float64]
 
 
@@ -202,6 +204,8 @@ class LiftEnv(gym.Env, EzPickle):
         self._grasp_index = 0
         # One-hot phase rows with room for phase progress and time (the observation's tail).
         self._phase_rows = np.hstack([np.eye(4), np.zeros((4, 2))])
+        self._k3 = 3 * len(self.hand.keypoint_sites)
+        self._phase_names = self.protocol.phases
 
     # ------------------------------------------------------------------ construction
     def _make_hand(self) -> LiftHand:
@@ -259,6 +263,7 @@ class LiftEnv(gym.Env, EzPickle):
         d.qpos[scene.object_qpos : scene.object_qpos + 3] = t
         mujoco.mj_kinematics(m, d)
         wrist_rot = d.xmat[scene.wrist_body].reshape(3, 3).copy()
+        wrist_pos = d.xpos[scene.wrist_body].copy()
         # Goal keypoints: the hand's keypoint sites at the reference, in the object frame.
         goal = (d.site_xpos[scene.keypoint_sites] - t) @ R
         near = np.zeros(len(self.hand.link_bodies))
@@ -269,7 +274,7 @@ class LiftEnv(gym.Env, EzPickle):
                 if dist < CONTACT_DISTANCE_M:
                     near[scene.link_of_geom[g]] = 1.0
                     break
-        placed = Placement(scene, R, t, ref, near, wrist_rot, goal)
+        placed = Placement(scene, R, t, ref, near, wrist_rot, wrist_pos, goal)
         self._references[index] = placed
         return placed
 
@@ -293,12 +298,13 @@ class LiftEnv(gym.Env, EzPickle):
             self._close_renderer()
         placed = self.placement(index)
         R, t, ref, near = placed.R, placed.t, placed.reference, placed.reference_contacts
-        self._wrist_rot_ref, self._goal_object = placed.wrist_rotation, placed.goal_keypoints
+        self._wrist_pos_ref = placed.wrist_position
         scene, m, d = self._scene, self._scene.model, self._scene.data
         self._R_obj0, self._t_obj0 = R, t
         self._ref = ref
         self._ref_contacts = near
         self._open = self.hand.open_qpos(ref.qpos)
+        self._closing = ref.qpos - self._open
         self._up = np.array([0.0, 0.0, 1.0])
 
         mujoco.mj_resetData(m, d)
@@ -309,8 +315,10 @@ class LiftEnv(gym.Env, EzPickle):
         d.mocap_quat[scene.holder_mocap] = quat
         d.mocap_pos[scene.table_mocap] = 0.0
         d.eq_active[scene.weld] = 1
+        m.site_pos[scene.goal_sites] = placed.goal_keypoints
+        d.mocap_quat[scene.target_mocap] = _quat(placed.wrist_rotation)
         self._step_count = 0
-        self._target = self._nominal(self.protocol.schedule(0.0))
+        self._set_target(self._nominal(self.protocol.schedule(0.0)))
         d.qpos[scene.hand_qpos] = self._target
         d.ctrl[:] = self.hand.ctrl(self._target)
         mujoco.mj_forward(m, d)
@@ -335,16 +343,25 @@ class LiftEnv(gym.Env, EzPickle):
 
     def _nominal(self, s: Schedule) -> NDArray[np.float64]:
         """Scripted hand qpos target at schedule ``s``."""
-        q = self._open + s.close * (self._ref.qpos - self._open)
+        q = self._open + s.close * self._closing
         q[:6] = self._ref.qpos[:6]
         q[:3] += self.protocol.backoff_m * s.approach * self._up
         if self.protocol.name == "semgrasp":
             q[:3] += self.protocol.lift_height * s.lift * self._up
         return q
 
+    def _set_target(self, target: NDArray) -> None:
+        """Set the scripted hand target and move the wrist-target mocap body (read by the
+        wrist-error sensors) to it; the wrist slides are translations along world axes."""
+        self._target = target
+        scene = self._scene
+        scene.data.mocap_pos[scene.target_mocap] = (
+            self._wrist_pos_ref + target[:3] - self._ref.qpos[:3]
+        )
+
     def step(self, action):
         scene, m, d = self._scene, self._scene.model, self._scene.data
-        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        a = np.clip(action, -1.0, 1.0)
         self._step_count += 1
         s = self.protocol.schedule(self._step_count * self.dt)
         if s.released and not self._released:
@@ -352,17 +369,20 @@ class LiftEnv(gym.Env, EzPickle):
             self._released = True
         if self.protocol.name == "dgrasp":
             d.mocap_pos[scene.table_mocap, 2] = -self.protocol.table_drop_m * s.lift
-        self._target = self._nominal(s)
+        self._set_target(self._nominal(s))
         ctrl = self.hand.ctrl(self._target) + a * self._scale
         np.clip(ctrl, scene.ctrl_lo, scene.ctrl_hi, out=d.ctrl)
         mujoco.mj_step(m, d, nstep=self.frame_skip)
+        # MuJoCo resets the data when it meets a bad qpos/qvel/qacc and counts a warning.
         unstable = scene.warning_count() > self._warnings0 or not math.isfinite(d.qpos.sum())
 
         if unstable:
             obs, self._kp_dist = np.zeros(self.layout.size), 0.0
         else:
             obs = self._observation(s)
-        rel, z = self._object_in_wrist(), float(d.xpos[scene.object_body, 2])
+        # The object's position in the wrist frame is a sensor (see the observation).
+        k = 2 * self._k3
+        rel, z = d.sensordata[scene.sensors][k : k + 3].copy(), d.xpos[scene.object_body, 2]
         if self._released and not unstable:
             self._rel_traj.append(rel)
             self._z_traj.append(z)
@@ -398,7 +418,7 @@ class LiftEnv(gym.Env, EzPickle):
             is_success=success,
             max_slide_m=float(self._max_slide),
             lift_m=float(self._lift),
-            phase=self.protocol.phases[s.phase],
+            phase=self._phase_names[s.phase],
             grasp_id=self.grasps[self._grasp_index].id,
         )
         if terminated:
@@ -409,14 +429,6 @@ class LiftEnv(gym.Env, EzPickle):
         return obs, reward, bool(terminated), False, info
 
     # ------------------------------------------------------------------ sensing
-    def _wrist(self) -> tuple[NDArray, NDArray]:
-        d, b = self._scene.data, self._scene.wrist_body
-        return d.xpos[b], d.xmat[b].reshape(3, 3)
-
-    def _object_in_wrist(self) -> NDArray[np.float64]:
-        p, R = self._wrist()
-        return R.T @ (self._scene.data.xpos[self._scene.object_body] - p)
-
     def _object_touches_table(self) -> bool:
         d, scene = self._scene.data, self._scene
         n = d.ncon
@@ -447,26 +459,23 @@ class LiftEnv(gym.Env, EzPickle):
         scene, d = self._scene, self._scene.data
         q = d.qpos[scene.hand_qpos]
         qd = d.qvel[scene.hand_qvel]
-        b, w, o = scene.object_body, scene.wrist_body, scene.object_qvel
-        p_w, R_w = d.xpos[w], d.xmat[w].reshape(3, 3)
-        p_o, R_o = d.xpos[b], d.xmat[b].reshape(3, 3)
-        kp_error = (self._goal_object @ R_o.T + p_o - d.site_xpos[scene.keypoint_sites]) @ R_w
-        self._kp_dist = float(np.sqrt((kp_error * kp_error).sum(axis=1)).sum()) / len(kp_error)
+        sd = d.sensordata[scene.sensors]  # layout: semgrasp_env.envs.scene.SENSOR_PREFIX
+        k3 = self._k3
+        kp_error = sd[k3 : 2 * k3] - sd[:k3]
+        self._kp_dist = float(np.sqrt((kp_error * kp_error).reshape(-1, 3).sum(axis=1)).sum())
+        self._kp_dist /= k3 // 3
+        rot_error = np.empty(3)
+        mujoco.mju_quat2Vel(rot_error, sd[2 * k3 + 18 : 2 * k3 + 22], 1.0)
         tail = self._phase_rows[s.phase].copy()
         tail[-2:] = s.progress, min(self._step_count * self.dt / self.protocol.duration, 1.0)
-        # The object's angular velocity is body-local in qvel: turn it to the world first.
         return np.concatenate(
             [
                 q[6:],
                 0.1 * qd[6:],
                 self._ref.qpos[6:] - q[6:],
-                (self._target[:3] - q[:3]) @ R_w,
-                _rotvec(R_w.T @ self._wrist_rot_ref),
-                kp_error.ravel(),
-                (p_o - p_w) @ R_w,
-                (R_w.T @ R_o)[:, :2].T.ravel(),
-                (d.qvel[o : o + 3] - qd[:3]) @ R_w,
-                (R_o @ d.qvel[o + 3 : o + 6]) @ R_w,
+                kp_error,
+                sd[2 * k3 : 2 * k3 + 18],  # object pose and velocity, wrist target position
+                rot_error,
                 self._contacts(),
                 tail,
             ]
@@ -558,14 +567,6 @@ class LiftEnv(gym.Env, EzPickle):
 
     def close(self) -> None:
         self._close_renderer()
-
-
-def _rotvec(R: NDArray) -> NDArray[np.float64]:
-    """Axis-angle (3,) of a rotation matrix, through MuJoCo's C routines (fast)."""
-    quat, vel = np.empty(4), np.empty(3)
-    mujoco.mju_mat2Quat(quat, R.ravel())
-    mujoco.mju_quat2Vel(vel, quat, 1.0)
-    return vel
 
 
 def _quat(R: NDArray) -> NDArray[np.float64]:

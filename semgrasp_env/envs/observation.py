@@ -1,6 +1,8 @@
 """The observation vector of the lift environments: named slices of one flat Box.
 
-Everything is expressed in the wrist frame (the hand's wrist body) unless said otherwise:
+Everything is expressed in the wrist frame (the hand's wrist body) unless said otherwise;
+keypoints, object and wrist target come from MuJoCo frame sensors (see
+:mod:`semgrasp_env.envs.scene`):
 
 ===================  =======  =========================================================
 name                 size     content
@@ -8,15 +10,16 @@ name                 size     content
 finger_qpos          F        finger joint angles (rad)
 finger_qvel          F        finger joint velocities x 0.1 (rad/s / 10)
 finger_error         F        reference minus current finger angles (rad)
-wrist_error          6        nominal wrist target minus wrist position (3, m), rotation
-                              from the current to the reference wrist orientation (3,
-                              axis-angle, rad)
 keypoint_error       3K       goal keypoints (the reference, attached to the object)
                               minus current keypoints (m)
 object_pos           3        object origin (m)
-object_rot           6        first two columns of the object's rotation matrix
-object_linvel        3        object velocity minus the wrist slides' velocity (m/s)
-object_angvel        3        object angular velocity (rad/s)
+object_rot           6        the object's x and y axes (first two columns of its
+                              rotation relative to the wrist)
+object_linvel        3        object velocity relative to the wrist (m/s)
+object_angvel        3        object angular velocity relative to the wrist (rad/s)
+wrist_error          6        scripted wrist target minus wrist position (3, m), rotation
+                              from the current to the reference wrist orientation (3,
+                              axis-angle, rad)
 contacts             L        1 where a hand link touches the object, else 0
 phase                4        one-hot phase (approach, close, lift/drop, hold)
 phase_progress       1        progress through the phase, [0, 1]
@@ -45,12 +48,12 @@ def observation_layout(n_finger: int, n_keypoints: int, n_links: int) -> Observa
         ("finger_qpos", n_finger),
         ("finger_qvel", n_finger),
         ("finger_error", n_finger),
-        ("wrist_error", 6),
         ("keypoint_error", 3 * n_keypoints),
         ("object_pos", 3),
         ("object_rot", 6),
         ("object_linvel", 3),
         ("object_angvel", 3),
+        ("wrist_error", 6),
         ("contacts", n_links),
         ("phase", 4),
         ("phase_progress", 1),

@@ -4,8 +4,11 @@ Bodies: ``table`` (mocap, :func:`semgrasp_env.scene.add_table`; its top at z = 0
 away in the D-Grasp protocol),
 ``object_holder`` (mocap) welded to the free body ``object`` until the release, and the
 hand attached under the prefix of its :class:`~semgrasp_env.envs.hands.LiftHand`. A camera
-``grasp`` tracks the object. Collision convention: table and object hulls contype=1,
-conaffinity=1; hand geoms contype=1, conaffinity=0 (they touch those, never each other).
+``grasp`` tracks the object. The object body carries one ``goal_k`` site per hand keypoint
+(moved to the reference keypoints at each reset) and the mocap body ``wrist_target`` follows
+the scripted wrist target; frame sensors read both relative to the wrist.
+Collision convention: table and object hulls contype=1, conaffinity=1; hand geoms
+contype=1, conaffinity=0 (they touch those, never each other).
 """
 
 from __future__ import annotations
@@ -20,7 +23,15 @@ from semgrasp_env.envs.hands import LiftHand
 from semgrasp_env.envs.physics import PhysicsConfig
 from semgrasp_env.scene import add_table
 
-__all__ = ["LiftScene", "build_scene"]
+__all__ = ["SENSOR_PREFIX", "LiftScene", "build_scene"]
+
+#: Prefix of the observation sensors the scene adds. In sensordata order, each relative to
+#: the wrist body's frame
+#: and expressed in it (K keypoints): hand keypoint sites (3K), goal keypoint sites carried
+#: by the object (3K), object origin (3), object x and y axes (3 + 3), object linear and
+#: angular velocity relative to the wrist (3 + 3), wrist target position (3) and
+#: orientation (quaternion, 4). MuJoCo computes them in C at every step.
+SENSOR_PREFIX = "obs/"
 
 
 @dataclass
@@ -46,6 +57,9 @@ class LiftScene:
     is_object_geom: np.ndarray  # (ngeom,) bool
     ctrl_lo: np.ndarray  # (nu,) lower control bound (-inf where unlimited)
     ctrl_hi: np.ndarray
+    goal_sites: np.ndarray  # the goal keypoint sites on the object body
+    target_mocap: int  # the nominal wrist target (a mocap body the sensors read)
+    sensors: slice  # this scene's observation sensors in sensordata (see SENSOR_PREFIX)
     unstable_warnings: tuple[int, ...] = (
         int(mujoco.mjtWarning.mjWARN_BADQACC),
         int(mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -100,6 +114,11 @@ def build_scene(
     hand_spec = hand.spec()
     physics.apply(hand_spec)  # attached specs keep no options; matching them avoids conflicts
     spec.attach(hand_spec, prefix=hand.prefix, frame=world.add_frame())
+    world.add_body(name="wrist_target", mocap=True)
+    obj = spec.body("object")
+    for k in range(len(hand.keypoint_sites)):
+        obj.add_site(name=f"goal_{k}", size=[0.003, 0, 0], rgba=[0.1, 0.8, 0.2, 1], group=5)
+    _add_observation_sensors(spec, hand)
     world.add_camera(
         name="grasp",
         pos=[0.28, -0.28, 0.22],
@@ -126,6 +145,11 @@ def build_scene(
     is_object_geom[object_geoms] = True
     if friction is not None:
         model.geom_friction[object_geoms, 0] = friction
+    goal_sites = np.array([model.site(f"goal_{k}").id for k in range(len(hand.keypoint_sites))])
+    # Moved at every reset: MuJoCo must not take them for copies of the body frame.
+    model.site_sameframe[goal_sites] = 0
+    first, last = model.sensor(SENSOR_PREFIX + "kp_0"), model.sensor(SENSOR_PREFIX + "target_quat")
+    sensors = slice(int(first.adr[0]), int(last.adr[0] + last.dim[0]))
     limited = model.actuator_ctrllimited.astype(bool)
     ctrl_lo = np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf)
     ctrl_hi = np.where(limited, model.actuator_ctrlrange[:, 1], np.inf)
@@ -149,4 +173,29 @@ def build_scene(
         is_object_geom=is_object_geom,
         ctrl_lo=ctrl_lo,
         ctrl_hi=ctrl_hi,
+        goal_sites=goal_sites,
+        target_mocap=int(model.body_mocapid[model.body("wrist_target").id]),
+        sensors=sensors,
     )
+
+
+def _add_observation_sensors(spec: mujoco.MjSpec, hand: LiftHand) -> None:
+    """Frame sensors, all relative to (and expressed in) the wrist frame; see SENSOR_DOC."""
+    S, Obj = mujoco.mjtSensor, mujoco.mjtObj
+    wrist = hand.prefix + hand.wrist_body
+
+    def add(name, kind, objtype, objname):
+        spec.add_sensor(name=SENSOR_PREFIX + name, type=kind, objtype=objtype, objname=objname,
+                        reftype=Obj.mjOBJ_XBODY, refname=wrist)  # fmt: skip
+
+    for k, site in enumerate(hand.keypoint_sites):
+        add(f"kp_{k}", S.mjSENS_FRAMEPOS, Obj.mjOBJ_SITE, hand.prefix + site)
+    for k in range(len(hand.keypoint_sites)):
+        add(f"goal_{k}", S.mjSENS_FRAMEPOS, Obj.mjOBJ_SITE, f"goal_{k}")
+    add("object_pos", S.mjSENS_FRAMEPOS, Obj.mjOBJ_XBODY, "object")
+    add("object_xaxis", S.mjSENS_FRAMEXAXIS, Obj.mjOBJ_XBODY, "object")
+    add("object_yaxis", S.mjSENS_FRAMEYAXIS, Obj.mjOBJ_XBODY, "object")
+    add("object_linvel", S.mjSENS_FRAMELINVEL, Obj.mjOBJ_XBODY, "object")
+    add("object_angvel", S.mjSENS_FRAMEANGVEL, Obj.mjOBJ_XBODY, "object")
+    add("target_pos", S.mjSENS_FRAMEPOS, Obj.mjOBJ_XBODY, "wrist_target")
+    add("target_quat", S.mjSENS_FRAMEQUAT, Obj.mjOBJ_XBODY, "wrist_target")
