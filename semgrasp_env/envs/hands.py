@@ -78,7 +78,7 @@ class LiftHand(abc.ABC):
 
     @abc.abstractmethod
     def ctrl(self, qpos_target: NDArray) -> NDArray[np.float64]:
-        """Map a hand qpos target (nq,) to the actuator controls (nu,)."""
+        """Map hand qpos targets (..., nq) to actuator controls (..., nu)."""
 
 
 class ManoLiftHand(LiftHand):
@@ -216,4 +216,4 @@ class ShadowLiftHand(LiftHand):
         return self._scale.copy()
 
     def ctrl(self, qpos_target: NDArray) -> NDArray[np.float64]:
-        return qpos_target[self._ctrl_index]
+        return qpos_target[..., self._ctrl_index]

@@ -206,6 +206,9 @@ class LiftEnv(gym.Env, EzPickle):
         self._phase_rows = np.hstack([np.eye(4), np.zeros((4, 2))])
         self._k3 = 3 * len(self.hand.keypoint_sites)
         self._phase_names = self.protocol.phases
+        # The protocol's schedule at every step (index: steps taken), computed once.
+        self._schedules = [self.protocol.schedule(k * self.dt) for k in range(self.max_steps + 1)]
+        self._blends = np.array([[x.approach, x.close, x.lift] for x in self._schedules])
 
     # ------------------------------------------------------------------ construction
     def _make_hand(self) -> LiftHand:
@@ -318,9 +321,12 @@ class LiftEnv(gym.Env, EzPickle):
         m.site_pos[scene.goal_sites] = placed.goal_keypoints
         d.mocap_quat[scene.target_mocap] = _quat(placed.wrist_rotation)
         self._step_count = 0
-        self._set_target(self._nominal(self.protocol.schedule(0.0)))
+        self._grasp_id = grasp.id
+        self._plan_targets()
+        self._target = self._targets[0]
+        d.mocap_pos[scene.target_mocap] = self._mocap_targets[0]
         d.qpos[scene.hand_qpos] = self._target
-        d.ctrl[:] = self.hand.ctrl(self._target)
+        d.ctrl[:] = self._ctrl_targets[0]
         mujoco.mj_forward(m, d)
         self._warnings0 = scene.warning_count()
         self._released = False
@@ -330,7 +336,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._lift = 0.0
         self._touched_table = False
         self._verdict: LiftVerdict | None = None
-        obs = self._observation(self.protocol.schedule(0.0))
+        obs = self._observation(self._schedules[0])
         info = {
             "grasp_index": index,
             "grasp_id": grasp.id,
@@ -341,36 +347,38 @@ class LiftEnv(gym.Env, EzPickle):
             self.render()
         return obs, info
 
-    def _nominal(self, s: Schedule) -> NDArray[np.float64]:
-        """Scripted hand qpos target at schedule ``s``."""
-        q = self._open + s.close * self._closing
-        q[:6] = self._ref.qpos[:6]
-        q[:3] += self.protocol.backoff_m * s.approach * self._up
-        if self.protocol.name == "semgrasp":
-            q[:3] += self.protocol.lift_height * s.lift * self._up
-        return q
+    def _plan_targets(self) -> None:
+        """The scripted hand targets of the whole episode, one row per step (qpos, the
+        wrist-target mocap position read by the wrist-error sensors, and actuator controls).
 
-    def _set_target(self, target: NDArray) -> None:
-        """Set the scripted hand target and move the wrist-target mocap body (read by the
-        wrist-error sensors) to it; the wrist slides are translations along world axes."""
-        self._target = target
-        scene = self._scene
-        scene.data.mocap_pos[scene.target_mocap] = (
-            self._wrist_pos_ref + target[:3] - self._ref.qpos[:3]
-        )
+        Fingers blend from open to the reference as the close phase goes; the wrist starts
+        ``backoff_m`` above the reference (the palm faces down, so the negative palm normal
+        is +z) and, in the semgrasp protocol, rises ``lift_height`` during the lift. The
+        wrist slides are translations along the world axes.
+        """
+        approach, close, lift = self._blends.T
+        q = self._open + close[:, None] * self._closing
+        q[:, :6] = self._ref.qpos[:6]
+        q[:, 2] += self.protocol.backoff_m * approach
+        if self.protocol.name == "semgrasp":
+            q[:, 2] += self.protocol.lift_height * lift
+        self._targets = q
+        self._mocap_targets = self._wrist_pos_ref + q[:, :3] - self._ref.qpos[:3]
+        self._ctrl_targets = self.hand.ctrl(q)
 
     def step(self, action):
         scene, m, d = self._scene, self._scene.model, self._scene.data
-        a = np.clip(action, -1.0, 1.0)
         self._step_count += 1
-        s = self.protocol.schedule(self._step_count * self.dt)
+        k = min(self._step_count, self.max_steps)  # stepping past the end holds the last
+        s = self._schedules[k]
         if s.released and not self._released:
             d.eq_active[scene.weld] = 0
             self._released = True
         if self.protocol.name == "dgrasp":
             d.mocap_pos[scene.table_mocap, 2] = -self.protocol.table_drop_m * s.lift
-        self._set_target(self._nominal(s))
-        ctrl = self.hand.ctrl(self._target) + a * self._scale
+        self._target = self._targets[k]
+        d.mocap_pos[scene.target_mocap] = self._mocap_targets[k]
+        ctrl = self._ctrl_targets[k] + np.clip(action, -1.0, 1.0) * self._scale
         np.clip(ctrl, scene.ctrl_lo, scene.ctrl_hi, out=d.ctrl)
         mujoco.mj_step(m, d, nstep=self.frame_skip)
         # MuJoCo resets the data when it meets a bad qpos/qvel/qacc and counts a warning.
@@ -413,14 +421,12 @@ class LiftEnv(gym.Env, EzPickle):
         terms = self._reward_terms(obs, terminated)
         reward = float(sum(terms.values()))
         success = bool(terminated and self._verdict is not None and self._verdict.success)
-        info = {f"reward_{k}": v for k, v in terms.items()}
-        info.update(
-            is_success=success,
-            max_slide_m=float(self._max_slide),
-            lift_m=float(self._lift),
-            phase=self._phase_names[s.phase],
-            grasp_id=self.grasps[self._grasp_index].id,
-        )
+        info = {_REWARD_KEYS[k]: v for k, v in terms.items()}
+        info["is_success"] = success
+        info["max_slide_m"] = float(self._max_slide)
+        info["lift_m"] = float(self._lift)
+        info["phase"] = self._phase_names[s.phase]
+        info["grasp_id"] = self._grasp_id
         if terminated:
             info["failure"] = self._verdict.failure
             info["verdict"] = self._verdict
@@ -567,6 +573,12 @@ class LiftEnv(gym.Env, EzPickle):
 
     def close(self) -> None:
         self._close_renderer()
+
+
+_REWARD_KEYS = {
+    k: f"reward_{k}"
+    for k in ("keypoints", "pose", "contact", "object_velocity", "lift", "slide", "success")
+}
 
 
 def _quat(R: NDArray) -> NDArray[np.float64]:
