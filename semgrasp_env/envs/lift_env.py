@@ -17,7 +17,7 @@ import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import gymnasium as gym
 import mujoco
@@ -41,12 +41,36 @@ from semgrasp_env.grasp_io import load_grasps
 from semgrasp_env.mano.kinematics import palm_normal
 from semgrasp_env.paths import asset_path
 
-__all__ = ["CLEARANCE_M", "CONTACT_DISTANCE_M", "LiftEnv"]
+__all__ = ["CLEARANCE_M", "CONTACT_DISTANCE_M", "LiftEnv", "Placement"]
 
 #: Gap between the table top and the lowest point of object and hand-at-reference (m).
 CLEARANCE_M = 0.001
 #: A hand link within this distance of the object at the reference is a reference contact.
 CONTACT_DISTANCE_M = 0.003
+
+
+class Placement(NamedTuple):
+    """Where the lift test puts a grasp pair (see :meth:`LiftEnv.placement`).
+
+    Attributes:
+        scene: The compiled scene of the grasp's object.
+        R: Rotation (3, 3) from the object frame to the world (palm down).
+        t: World position (3,) of the object frame's origin (on the table).
+        reference: The hand at the reference grasp (world qpos, residual).
+        reference_contacts: 1 for each contact link within 3 mm of the object there.
+        wrist_rotation: World rotation (3, 3) of the wrist body at the reference.
+        wrist_position: World position (3,) of the wrist body at the reference.
+        goal_keypoints: The hand's keypoint sites at the reference, object frame (K, 3).
+    """
+
+    scene: LiftScene
+    R: NDArray[np.float64]
+    t: NDArray[np.float64]
+    reference: HandReference
+    reference_contacts: NDArray[np.float64]
+    wrist_rotation: NDArray[np.float64]
+    wrist_position: NDArray[np.float64]
+    goal_keypoints: NDArray[np.float64]
 
 
 def _resolve_grasps(grasps) -> list[ReferenceGrasp]:
@@ -180,6 +204,11 @@ class LiftEnv(gym.Env, EzPickle):
         self._grasp_index = 0
         # One-hot phase rows with room for phase progress and time (the observation's tail).
         self._phase_rows = np.hstack([np.eye(4), np.zeros((4, 2))])
+        self._k3 = 3 * len(self.hand.keypoint_sites)
+        self._phase_names = self.protocol.phases
+        # The protocol's schedule at every step (index: steps taken), computed once.
+        self._schedules = [self.protocol.schedule(k * self.dt) for k in range(self.max_steps + 1)]
+        self._blends = np.array([[x.approach, x.close, x.lift] for x in self._schedules])
 
     # ------------------------------------------------------------------ construction
     def _make_hand(self) -> LiftHand:
@@ -208,8 +237,13 @@ class LiftEnv(gym.Env, EzPickle):
         return self._scenes[object_name]
 
     # ------------------------------------------------------------------ placement
-    def _place(self, index: int) -> tuple:
-        """Placement of grasp ``index``: object pose, hand reference, contact links."""
+    def placement(self, index: int) -> Placement:
+        """Return (and cache) the :class:`Placement` of grasp ``index``.
+
+        Computed once per grasp: the palm-down rotation, the table clearance, the hand's
+        reference qpos (for the Shadow hand: the retargeted grasp), the reference contact
+        links and goal keypoints. Leaves the scene's data to be reset.
+        """
         if index in self._references:
             return self._references[index]
         grasp = self.grasps[index]
@@ -232,6 +266,7 @@ class LiftEnv(gym.Env, EzPickle):
         d.qpos[scene.object_qpos : scene.object_qpos + 3] = t
         mujoco.mj_kinematics(m, d)
         wrist_rot = d.xmat[scene.wrist_body].reshape(3, 3).copy()
+        wrist_pos = d.xpos[scene.wrist_body].copy()
         # Goal keypoints: the hand's keypoint sites at the reference, in the object frame.
         goal = (d.site_xpos[scene.keypoint_sites] - t) @ R
         near = np.zeros(len(self.hand.link_bodies))
@@ -242,7 +277,7 @@ class LiftEnv(gym.Env, EzPickle):
                 if dist < CONTACT_DISTANCE_M:
                     near[scene.link_of_geom[g]] = 1.0
                     break
-        placed = (R, t, ref, near, wrist_rot, goal)
+        placed = Placement(scene, R, t, ref, near, wrist_rot, wrist_pos, goal)
         self._references[index] = placed
         return placed
 
@@ -264,12 +299,15 @@ class LiftEnv(gym.Env, EzPickle):
         self._scene = self._scene_for(grasp.object)
         if self._scene is not previous:
             self._close_renderer()
-        R, t, ref, near, self._wrist_rot_ref, self._goal_object = self._place(index)
+        placed = self.placement(index)
+        R, t, ref, near = placed.R, placed.t, placed.reference, placed.reference_contacts
+        self._wrist_pos_ref = placed.wrist_position
         scene, m, d = self._scene, self._scene.model, self._scene.data
         self._R_obj0, self._t_obj0 = R, t
         self._ref = ref
         self._ref_contacts = near
         self._open = self.hand.open_qpos(ref.qpos)
+        self._closing = ref.qpos - self._open
         self._up = np.array([0.0, 0.0, 1.0])
 
         mujoco.mj_resetData(m, d)
@@ -280,10 +318,15 @@ class LiftEnv(gym.Env, EzPickle):
         d.mocap_quat[scene.holder_mocap] = quat
         d.mocap_pos[scene.table_mocap] = 0.0
         d.eq_active[scene.weld] = 1
+        m.site_pos[scene.goal_sites] = placed.goal_keypoints
+        d.mocap_quat[scene.target_mocap] = _quat(placed.wrist_rotation)
         self._step_count = 0
-        self._target = self._nominal(self.protocol.schedule(0.0))
+        self._grasp_id = grasp.id
+        self._plan_targets()
+        self._target = self._targets[0]
+        d.mocap_pos[scene.target_mocap] = self._mocap_targets[0]
         d.qpos[scene.hand_qpos] = self._target
-        d.ctrl[:] = self.hand.ctrl(self._target)
+        d.ctrl[:] = self._ctrl_targets[0]
         mujoco.mj_forward(m, d)
         self._warnings0 = scene.warning_count()
         self._released = False
@@ -293,7 +336,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._lift = 0.0
         self._touched_table = False
         self._verdict: LiftVerdict | None = None
-        obs = self._observation(self.protocol.schedule(0.0))
+        obs = self._observation(self._schedules[0])
         info = {
             "grasp_index": index,
             "grasp_id": grasp.id,
@@ -304,36 +347,50 @@ class LiftEnv(gym.Env, EzPickle):
             self.render()
         return obs, info
 
-    def _nominal(self, s: Schedule) -> NDArray[np.float64]:
-        """Scripted hand qpos target at schedule ``s``."""
-        q = self._open + s.close * (self._ref.qpos - self._open)
-        q[:6] = self._ref.qpos[:6]
-        q[:3] += self.protocol.backoff_m * s.approach * self._up
+    def _plan_targets(self) -> None:
+        """The scripted hand targets of the whole episode, one row per step (qpos, the
+        wrist-target mocap position read by the wrist-error sensors, and actuator controls).
+
+        Fingers blend from open to the reference as the close phase goes; the wrist starts
+        ``backoff_m`` above the reference (the palm faces down, so the negative palm normal
+        is +z) and, in the semgrasp protocol, rises ``lift_height`` during the lift. The
+        wrist slides are translations along the world axes.
+        """
+        approach, close, lift = self._blends.T
+        q = self._open + close[:, None] * self._closing
+        q[:, :6] = self._ref.qpos[:6]
+        q[:, 2] += self.protocol.backoff_m * approach
         if self.protocol.name == "semgrasp":
-            q[:3] += self.protocol.lift_height * s.lift * self._up
-        return q
+            q[:, 2] += self.protocol.lift_height * lift
+        self._targets = q
+        self._mocap_targets = self._wrist_pos_ref + q[:, :3] - self._ref.qpos[:3]
+        self._ctrl_targets = self.hand.ctrl(q)
 
     def step(self, action):
         scene, m, d = self._scene, self._scene.model, self._scene.data
-        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
         self._step_count += 1
-        s = self.protocol.schedule(self._step_count * self.dt)
+        k = min(self._step_count, self.max_steps)  # stepping past the end holds the last
+        s = self._schedules[k]
         if s.released and not self._released:
             d.eq_active[scene.weld] = 0
             self._released = True
         if self.protocol.name == "dgrasp":
             d.mocap_pos[scene.table_mocap, 2] = -self.protocol.table_drop_m * s.lift
-        self._target = self._nominal(s)
-        ctrl = self.hand.ctrl(self._target) + a * self._scale
+        self._target = self._targets[k]
+        d.mocap_pos[scene.target_mocap] = self._mocap_targets[k]
+        ctrl = self._ctrl_targets[k] + np.clip(action, -1.0, 1.0) * self._scale
         np.clip(ctrl, scene.ctrl_lo, scene.ctrl_hi, out=d.ctrl)
         mujoco.mj_step(m, d, nstep=self.frame_skip)
+        # MuJoCo resets the data when it meets a bad qpos/qvel/qacc and counts a warning.
         unstable = scene.warning_count() > self._warnings0 or not math.isfinite(d.qpos.sum())
 
         if unstable:
             obs, self._kp_dist = np.zeros(self.layout.size), 0.0
         else:
             obs = self._observation(s)
-        rel, z = self._object_in_wrist(), float(d.xpos[scene.object_body, 2])
+        # The object's position in the wrist frame is a sensor (see the observation).
+        k = 2 * self._k3
+        rel, z = d.sensordata[scene.sensors][k : k + 3].copy(), d.xpos[scene.object_body, 2]
         if self._released and not unstable:
             self._rel_traj.append(rel)
             self._z_traj.append(z)
@@ -364,14 +421,12 @@ class LiftEnv(gym.Env, EzPickle):
         terms = self._reward_terms(obs, terminated)
         reward = float(sum(terms.values()))
         success = bool(terminated and self._verdict is not None and self._verdict.success)
-        info = {f"reward_{k}": v for k, v in terms.items()}
-        info.update(
-            is_success=success,
-            max_slide_m=float(self._max_slide),
-            lift_m=float(self._lift),
-            phase=self.protocol.phases[s.phase],
-            grasp_id=self.grasps[self._grasp_index].id,
-        )
+        info = {_REWARD_KEYS[k]: v for k, v in terms.items()}
+        info["is_success"] = success
+        info["max_slide_m"] = float(self._max_slide)
+        info["lift_m"] = float(self._lift)
+        info["phase"] = self._phase_names[s.phase]
+        info["grasp_id"] = self._grasp_id
         if terminated:
             info["failure"] = self._verdict.failure
             info["verdict"] = self._verdict
@@ -380,14 +435,6 @@ class LiftEnv(gym.Env, EzPickle):
         return obs, reward, bool(terminated), False, info
 
     # ------------------------------------------------------------------ sensing
-    def _wrist(self) -> tuple[NDArray, NDArray]:
-        d, b = self._scene.data, self._scene.wrist_body
-        return d.xpos[b], d.xmat[b].reshape(3, 3)
-
-    def _object_in_wrist(self) -> NDArray[np.float64]:
-        p, R = self._wrist()
-        return R.T @ (self._scene.data.xpos[self._scene.object_body] - p)
-
     def _object_touches_table(self) -> bool:
         d, scene = self._scene.data, self._scene
         n = d.ncon
@@ -418,26 +465,23 @@ class LiftEnv(gym.Env, EzPickle):
         scene, d = self._scene, self._scene.data
         q = d.qpos[scene.hand_qpos]
         qd = d.qvel[scene.hand_qvel]
-        b, w, o = scene.object_body, scene.wrist_body, scene.object_qvel
-        p_w, R_w = d.xpos[w], d.xmat[w].reshape(3, 3)
-        p_o, R_o = d.xpos[b], d.xmat[b].reshape(3, 3)
-        kp_error = (self._goal_object @ R_o.T + p_o - d.site_xpos[scene.keypoint_sites]) @ R_w
-        self._kp_dist = float(np.sqrt((kp_error * kp_error).sum(axis=1)).sum()) / len(kp_error)
+        sd = d.sensordata[scene.sensors]  # layout: semgrasp_env.envs.scene.SENSOR_PREFIX
+        k3 = self._k3
+        kp_error = sd[k3 : 2 * k3] - sd[:k3]
+        self._kp_dist = float(np.sqrt((kp_error * kp_error).reshape(-1, 3).sum(axis=1)).sum())
+        self._kp_dist /= k3 // 3
+        rot_error = np.empty(3)
+        mujoco.mju_quat2Vel(rot_error, sd[2 * k3 + 18 : 2 * k3 + 22], 1.0)
         tail = self._phase_rows[s.phase].copy()
         tail[-2:] = s.progress, min(self._step_count * self.dt / self.protocol.duration, 1.0)
-        # The object's angular velocity is body-local in qvel: turn it to the world first.
         return np.concatenate(
             [
                 q[6:],
                 0.1 * qd[6:],
                 self._ref.qpos[6:] - q[6:],
-                (self._target[:3] - q[:3]) @ R_w,
-                _rotvec(R_w.T @ self._wrist_rot_ref),
-                kp_error.ravel(),
-                (p_o - p_w) @ R_w,
-                (R_w.T @ R_o)[:, :2].T.ravel(),
-                (d.qvel[o : o + 3] - qd[:3]) @ R_w,
-                (R_o @ d.qvel[o + 3 : o + 6]) @ R_w,
+                kp_error,
+                sd[2 * k3 : 2 * k3 + 18],  # object pose and velocity, wrist target position
+                rot_error,
                 self._contacts(),
                 tail,
             ]
@@ -531,12 +575,10 @@ class LiftEnv(gym.Env, EzPickle):
         self._close_renderer()
 
 
-def _rotvec(R: NDArray) -> NDArray[np.float64]:
-    """Axis-angle (3,) of a rotation matrix, through MuJoCo's C routines (fast)."""
-    quat, vel = np.empty(4), np.empty(3)
-    mujoco.mju_mat2Quat(quat, R.ravel())
-    mujoco.mju_quat2Vel(vel, quat, 1.0)
-    return vel
+_REWARD_KEYS = {
+    k: f"reward_{k}"
+    for k in ("keypoints", "pose", "contact", "object_velocity", "lift", "slide", "success")
+}
 
 
 def _quat(R: NDArray) -> NDArray[np.float64]:
