@@ -26,20 +26,22 @@ def _generator():
 @pytest.fixture(scope="module")
 def sets():
     return {
-        name: load_grasps(asset_path("grasps", f"{name}.npz")) for name in ("default", "heldout")
+        name: load_grasps(asset_path("grasps", f"{name}.npz"))
+        for name in ("default", "train", "heldout")
     }
 
 
 def test_sets_hold_the_split_the_generator_writes_down(sets):
     gen = _generator()
     default = Counter(g.object for g in sets["default"])
+    train = Counter(g.object for g in sets["train"])
     heldout = Counter(g.object for g in sets["heldout"])
-    assert set(default) == set(gen.TRAIN_OBJECTS)
+    assert set(default) == set(train) == set(gen.TRAIN_OBJECTS)
     assert set(heldout) == set(gen.HELDOUT_OBJECTS)
     assert not set(default) & set(heldout)
     assert len(sets["default"]) >= 50 and min(default.values()) >= 5
-    assert min(heldout.values()) >= 5
-    everything = sets["default"] + sets["heldout"]
+    assert min(heldout.values()) >= 5 and min(train.values()) >= 5
+    everything = sets["default"] + sets["train"] + sets["heldout"]
     assert len({g.id for g in everything}) == len(everything)
     for g in everything:
         assert g.form == "mano" and g.text and g.text.split()[0] in ("pinch", "hold", "grasp",

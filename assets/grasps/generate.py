@@ -3,8 +3,21 @@
     .venv/bin/python assets/grasps/generate.py            # both sets
     .venv/bin/python assets/grasps/generate.py --only mug # one object (into the cache)
 
-Writes ``assets/grasps/default.npz`` (the training objects) and ``assets/grasps/heldout.npz``
-(objects the policies never train on). Each object's grasps come from
+Writes three sets:
+
+- ``default.npz``: the training objects, candidates kept only if the scripted lift in
+  ``MANOLiftEnv`` holds them (``physics_check="lift"``): good reference grasps, for the demo
+  and for checking that scoring tells good from broken grasps;
+- ``train.npz``: the training objects again (other seeds), with the geometric checks only
+  (``physics_check="none"``: penetration, fingers in contact, the wrench test), as a
+  generator would hand them over, not selected by any simulation: what the PPO policies
+  train on;
+- ``heldout.npz``: objects the policies never train on, selected like ``train.npz``, so
+  the scripted controller and the policies are compared on grasps neither chose. (The
+  static hold test, ``physics_check="hold"``, was tried for these two sets: it kept no
+  ball grasp in 384 candidates.)
+
+Each object's grasps come from
 :func:`semgrasp_env.synthesis.synthesize` with a seed derived from the object's name, and
 carry their CapGrasp-style instruction text. Per-object results are cached under
 ``cache_dir("grasp-generation")`` (keyed by object, seed, count, settings and a hash of the
@@ -37,8 +50,16 @@ GRASPS_PER_OBJECT = 6
 MAX_ROUNDS = 12
 
 
+#: Each set: its objects, grasps per object, physics filter and seed salt.
+SETS = {
+    "default": (TRAIN_OBJECTS, GRASPS_PER_OBJECT, "lift", ""),
+    "train": (TRAIN_OBJECTS, 8, "none", "/train"),
+    "heldout": (HELDOUT_OBJECTS, GRASPS_PER_OBJECT, "none", ""),
+}
+
+
 def seed_for(name: str) -> int:
-    """The object's seed: a stable hash of its name."""
+    """The object's seed: a stable hash of its name (plus a set's salt)."""
     return zlib.crc32(name.encode("utf-8")) % 100_000
 
 
@@ -52,26 +73,30 @@ def code_version() -> str:
     return digest.hexdigest()[:16]
 
 
-def _cache_file(name: str, n: int, config) -> Path:
+def _cache_file(name: str, n: int, config, salt: str = "") -> Path:
     from semgrasp_env.paths import cache_dir
 
     key = json.dumps(
-        [name, seed_for(name), n, asdict(config), code_version()], sort_keys=True, default=str
+        [name, seed_for(name + salt), n, asdict(config), code_version()],
+        sort_keys=True,
+        default=str,
     )
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     return cache_dir("grasp-generation") / f"{name}-{digest}.json"
 
 
-def object_grasps(name: str, n: int, config):
-    """Synthesise (or read from the cache) ``n`` grasps of one object."""
+def object_grasps(name: str, n: int, config, salt: str = ""):
+    """Synthesise (or read from the cache) ``n`` grasps of one object; ``salt`` changes
+    the seed and the ids (``mug-000`` for the default set, ``mug-train-000`` for train)."""
     from semgrasp_env.grasp_io import load_grasps, save_grasps
     from semgrasp_env.synthesis import synthesize
 
-    cache = _cache_file(name, n, config)
+    cache = _cache_file(name, n, config, salt)
     if cache.is_file():
         return load_grasps(cache), None
-    result = synthesize(name, n, seed=seed_for(name), config=config, progress=True,
-                        id_prefix=name)  # fmt: skip
+    prefix = name + salt.replace("/", "-")
+    result = synthesize(name, n, seed=seed_for(name + salt), config=config, progress=True,
+                        id_prefix=prefix)  # fmt: skip
     save_grasps(cache, result.grasps)
     return result.grasps, result
 
@@ -79,23 +104,27 @@ def object_grasps(name: str, n: int, config):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", nargs="*", default=None, help="objects to (re)generate")
-    parser.add_argument("--n", type=int, default=GRASPS_PER_OBJECT, help="grasps per object")
+    parser.add_argument("--n", type=int, default=None, help="grasps per object (default: per set)")
+    parser.add_argument(
+        "--sets", nargs="*", default=None, help=f"sets to write ({', '.join(SETS)})"
+    )
     args = parser.parse_args(argv)
 
     from semgrasp_env.grasp_io import save_grasps
     from semgrasp_env.synthesis import SynthesisConfig
 
-    config = SynthesisConfig(max_rounds=MAX_ROUNDS)
-    sets = {"default": TRAIN_OBJECTS, "heldout": HELDOUT_OBJECTS}
     failed = []
-    for set_name, names in sets.items():
+    for set_name, (names, per_object, physics_check, salt) in SETS.items():
+        if args.sets and set_name not in args.sets:
+            continue
+        config = SynthesisConfig(max_rounds=MAX_ROUNDS, physics_check=physics_check)
         grasps = []
         for name in names:
             if args.only is not None and name not in args.only:
                 continue
             start = time.perf_counter()
             try:
-                got, result = object_grasps(name, args.n, config)
+                got, result = object_grasps(name, args.n or per_object, config, salt)
             except Exception as exc:  # report every object, then fail
                 failed.append(name)
                 print(f"{name}: FAILED: {exc}", file=sys.stderr)
