@@ -105,6 +105,7 @@ def make_env(
     fits: str | os.PathLike | None = None,
     env_kwargs: Mapping[str, Any] | None = None,
     cycle: bool = False,
+    residual: bool = False,
     monitor_file: str | None = None,
 ) -> gym.Env:
     """Build one lift env for ``hand`` on ``grasps``.
@@ -116,6 +117,8 @@ def make_env(
             saves retargeting them when the env first meets each one.
         env_kwargs: Other keyword arguments of the env (reward weights, physics, ...).
         cycle: Wrap in :class:`GraspCycle` (evaluation) instead of random grasps per reset.
+        residual: Wrap in :class:`semgrasp_env.controllers.ScriptedResidual` (actions are
+            residuals on the scripted baseline).
         monitor_file: Where SB3's Monitor writes its CSV (None: kept in memory only).
 
     Returns:
@@ -137,6 +140,10 @@ def make_env(
     env = gym.make(env_id(hand), grasps=grasps, **kwargs)
     if cycle:
         env = GraspCycle(env)
+    if residual:
+        from semgrasp_env.controllers import ScriptedResidual
+
+        env = ScriptedResidual(env)
     return Monitor(env, filename=monitor_file, info_keywords=("is_success",))
 
 
@@ -150,6 +157,7 @@ def make_vec_env(
     fits: str | os.PathLike | None = None,
     env_kwargs: Mapping[str, Any] | None = None,
     cycle: bool = False,
+    residual: bool = False,
     monitor_dir: str | os.PathLike | None = None,
 ):
     """Build ``n_envs`` lift envs in a DummyVecEnv or SubprocVecEnv, seeded ``seed + i``.
@@ -174,6 +182,7 @@ def make_vec_env(
             fits,
             dict(env_kwargs or {}),
             cycle,
+            residual,
             None if monitor_dir is None else str(Path(monitor_dir) / f"env{i}"),
         )
         for i in range(n_envs)
@@ -186,9 +195,12 @@ def make_vec_env(
 class _Factory:
     """Picklable env constructor (SubprocVecEnv sends it to its worker processes)."""
 
-    def __init__(self, hand, grasps, fits, env_kwargs, cycle, monitor_file) -> None:
+    def __init__(self, hand, grasps, fits, env_kwargs, cycle, residual, monitor_file) -> None:
         self.args = (hand, grasps)
-        self.kwargs = dict(fits=fits, env_kwargs=env_kwargs, cycle=cycle, monitor_file=monitor_file)
+        self.kwargs = dict(
+            fits=fits, env_kwargs=env_kwargs, cycle=cycle, residual=residual,
+            monitor_file=monitor_file,
+        )  # fmt: skip
 
     def __call__(self) -> gym.Env:
         return make_env(*self.args, **self.kwargs)

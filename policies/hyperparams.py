@@ -14,8 +14,10 @@ The file maps a Gymnasium id to its hyperparameters, exactly as rl-baselines3-zo
       ...                      # any other keyword of stable_baselines3.PPO
 
 Keys taken out before PPO is built (as rl-zoo3 does): ``n_timesteps``, ``n_envs``,
-``normalize``, ``env_kwargs``. rl-zoo3's wrapper and callback keys (``env_wrapper``,
-``vec_env_wrapper``, ``frame_stack``, ``callback``, ``monitor_kwargs``) are refused: this
+``normalize``, ``env_kwargs``, ``env_wrapper``. The only ``env_wrapper`` accepted is
+``semgrasp_env.controllers.ScriptedResidual`` (the policy learns residuals on the scripted
+baseline; rl-zoo3 imports the same class). rl-zoo3's other wrapper and callback keys
+(``vec_env_wrapper``, ``frame_stack``, ``callback``, ``monitor_kwargs``) are refused: this
 package builds its own wrappers and callbacks. ``policy_kwargs`` and a string
 ``normalize`` are Python expressions in rl-zoo3; here they are parsed by a small safe
 evaluator that accepts literals, ``dict(...)`` and ``nn.<Name>`` (torch.nn) only.
@@ -35,6 +37,7 @@ from policies.errors import ConfigError
 
 __all__ = [
     "DEFAULT_CONFIG",
+    "RESIDUAL_WRAPPER",
     "Hyperparams",
     "LinearSchedule",
     "parse_value",
@@ -44,8 +47,10 @@ __all__ = [
 #: The hyperparameter file shipped with the package.
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "ppo.yml"
 
-_TAKEN_OUT = ("n_timesteps", "n_envs", "normalize", "env_kwargs")
-_REFUSED = ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs")
+_TAKEN_OUT = ("n_timesteps", "n_envs", "normalize", "env_kwargs", "env_wrapper")
+_REFUSED = ("vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs")
+#: The one env wrapper the hyperparameter files may name.
+RESIDUAL_WRAPPER = "semgrasp_env.controllers.ScriptedResidual"
 _SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 _VECNORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon")
 # Set by the training code itself, never by the file.
@@ -79,6 +84,8 @@ class Hyperparams:
         normalize: Whether observations/rewards go through VecNormalize.
         normalize_kwargs: Keyword arguments of VecNormalize (``gamma`` follows PPO's).
         env_kwargs: Extra keyword arguments of the environment (JSON-like values).
+        residual: Whether actions are residuals on the scripted baseline
+            (``env_wrapper: semgrasp_env.controllers.ScriptedResidual``).
         ppo_kwargs: Keyword arguments of ``stable_baselines3.PPO`` (schedules and
             ``policy_kwargs`` already turned into objects).
         raw: The entry as read (after overrides), for saving as ``config.yml``.
@@ -92,6 +99,7 @@ class Hyperparams:
     env_kwargs: Mapping[str, Any]
     ppo_kwargs: Mapping[str, Any]
     raw: Mapping[str, Any]
+    residual: bool = False
 
 
 def read_hyperparams(
@@ -175,6 +183,12 @@ def _validate(entry: dict[str, Any], env_id: str, where: str) -> Hyperparams:
     if normalize and "gamma" in params:  # rl-zoo3: the discount of PPO
         normalize_kwargs["gamma"] = params["gamma"]
 
+    wrapper = params.pop("env_wrapper", None)
+    if wrapper not in (None, RESIDUAL_WRAPPER):
+        raise ConfigError(
+            f"{where}: env_wrapper {wrapper!r} is not supported; the only one is "
+            f"{RESIDUAL_WRAPPER!r} (or leave it out)"
+        )
     env_kwargs = params.pop("env_kwargs", {}) or {}
     if not isinstance(env_kwargs, dict):
         raise ConfigError(f"{where}: env_kwargs must be a mapping, got {env_kwargs!r}")
@@ -215,6 +229,7 @@ def _validate(entry: dict[str, Any], env_id: str, where: str) -> Hyperparams:
         env_kwargs=dict(env_kwargs),
         ppo_kwargs=params,
         raw=raw,
+        residual=wrapper is not None,
     )
 
 

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from policies import layout
 from policies.environment import HAND_ENV_IDS
 from policies.errors import PolicyFileError
+from policies.hyperparams import RESIDUAL_WRAPPER
 
 __all__ = ["SHIPPED", "LoadedPolicy", "load", "shipped_dir"]
 
@@ -72,6 +73,12 @@ class LoadedPolicy:
         self.model_path = model_path
         self.vecnormalize_path = vecnormalize_path
         self._obs_size = int(model.observation_space.shape[0])
+        # Trained as residuals on the scripted baseline: add the baseline back.
+        self._scripted = None
+        if metadata.get("env_wrapper") == RESIDUAL_WRAPPER:
+            from semgrasp_env.controllers import ScriptedGrasp
+
+            self._scripted = ScriptedGrasp.for_hand(self.hand)
 
     def __repr__(self) -> str:
         return f"LoadedPolicy(hand={self.hand!r}, model={str(self.model_path)!r})"
@@ -121,6 +128,8 @@ class LoadedPolicy:
         action, _ = self.model.predict(
             self.normalize(obs), state=None, episode_start=None, deterministic=deterministic
         )
+        if self._scripted is not None:
+            action = np.clip(self._scripted(obs) + action, -1.0, 1.0).astype(np.float32)
         return action, state
 
     def __call__(self, observation: NDArray) -> NDArray[np.float32]:
@@ -189,6 +198,8 @@ def load(name_or_path: str | os.PathLike) -> LoadedPolicy:
             )
     if metadata.get("env_id") not in (None, *HAND_ENV_IDS.values()):
         raise PolicyFileError(f"{path}: unknown env id {metadata['env_id']!r} in policy.json")
+    if "env_wrapper" not in metadata:  # rl-zoo3 writes its hyperparameters in ENV/config.yml
+        metadata = {**metadata, "env_wrapper": _zoo_env_wrapper(path.parent / path.stem)}
     if "hand" not in metadata:  # e.g. a model trained by rl-zoo3: tell by the action size
         hand = _hand_by_action_size(int(model.action_space.shape[0]))
         if hand is not None:
@@ -231,6 +242,29 @@ def _metadata(model_path: Path) -> dict[str, Any]:
             except ValueError as exc:
                 raise PolicyFileError(f"{candidate} is not valid JSON: {exc}") from exc
     return {}
+
+
+def _zoo_env_wrapper(folder: Path) -> str | None:
+    """The ``env_wrapper`` of an rl-zoo3 run (its ``config.yml``: an OrderedDict of pairs)."""
+    import yaml
+
+    config = folder / "config.yml"
+    if not config.is_file():
+        return None
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    def pairs(loader, node):
+        return dict(loader.construct_sequence(node.value[0], deep=True))
+
+    Loader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", pairs)
+    try:
+        table = yaml.load(config.read_text(), Loader=Loader)  # a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise PolicyFileError(f"cannot read rl-zoo3's {config}: {exc}") from exc
+    wrapper = table.get("env_wrapper") if isinstance(table, dict) else None
+    return wrapper if isinstance(wrapper, str) else None
 
 
 def _read_stats(path: Path):

@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 from policies import layout
 from policies.environment import env_id, load_grasp_set, make_vec_env
 from policies.errors import ConfigError, PolicyFileError
-from policies.hyperparams import Hyperparams, read_hyperparams
+from policies.hyperparams import RESIDUAL_WRAPPER, Hyperparams, read_hyperparams
 from semgrasp_env.grasp import ReferenceGrasp
 
 __all__ = ["METADATA_FORMAT", "TrainResult", "train"]
@@ -157,11 +157,12 @@ def train(
         vec_env=vec_env,
         fits=fits,
         env_kwargs=hp.env_kwargs,
+        residual=hp.residual,
         monitor_dir=out / layout.MONITOR_DIR,
     )
     eval_venv = make_vec_env(
         hand, eval_set, n_envs=1, seed=seed + 10_000, fits=eval_fits,
-        env_kwargs=hp.env_kwargs, cycle=True,
+        env_kwargs=hp.env_kwargs, cycle=True, residual=hp.residual,
     )  # fmt: skip
     resumed_steps = None
     try:
@@ -385,6 +386,7 @@ def _metadata(
         "observation_size": int(venv.observation_space.shape[0]),
         "action_size": int(venv.action_space.shape[0]),
         "env_kwargs": dict(hp.env_kwargs),
+        "env_wrapper": RESIDUAL_WRAPPER if hp.residual else None,
         "normalize": hp.normalize,
         "grasps": _file_info(grasps, train_set),
         "eval_grasps": {**_file_info(eval_path, eval_set), "is_training_set": eval_is_train},

@@ -15,19 +15,22 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from semgrasp_env.envs.observation import observation_layout
 from semgrasp_env.errors import SemGraspError
 
-__all__ = ["ScriptedGrasp"]
+__all__ = ["ScriptedGrasp", "ScriptedResidual"]
 
 
 class ScriptedGrasp:
     """Scripted baseline: approach, squeeze past the reference, lift.
 
     Args:
-        env: A lift environment (or a wrapper / vector env around one); only its layout,
-            open pose and action scale are read, at construction.
+        env: A lift environment (or a wrapper / vector env around one); only its hand
+            (observation layout, open pose, action scale) is read, at construction.
         squeeze: How far past the reference the fingers aim, as a share of the distance
             from the open pose to the reference.
+        hand: Instead of ``env``: the env's :class:`~semgrasp_env.envs.hands.LiftHand`
+            (see :meth:`for_hand`).
 
     Example:
         >>> controller = ScriptedGrasp(env)
@@ -35,20 +38,33 @@ class ScriptedGrasp:
         >>> action, _ = controller.predict(obs, deterministic=True)
     """
 
-    def __init__(self, env: gym.Env, *, squeeze: float = 0.3) -> None:
-        base = _lift_env(env)
+    def __init__(self, env: gym.Env | None = None, *, squeeze: float = 0.3, hand=None) -> None:
         if not 0 <= squeeze <= 2:
             raise SemGraspError(f"squeeze must be in [0, 2], got {squeeze!r}")
+        if (env is None) == (hand is None):
+            raise SemGraspError("ScriptedGrasp needs a lift env or a hand (not both)")
+        if env is not None:
+            hand = _lift_env(env).hand
         self.squeeze = squeeze
-        L = base.layout
+        n_finger = hand.nq - 6
+        L = observation_layout(n_finger, len(hand.keypoint_sites), len(hand.link_bodies))
         self._q = L["finger_qpos"]
         self._err = L["finger_error"]
         self._phase = L["phase"]
-        self._n_wrist = base.action_space.shape[0] - base.n_finger
-        self._open = base.hand.open_qpos(np.zeros(base.n_finger + 6))[6:]
-        self._to_ctrl = base.hand.ctrl
-        self._scale = base.hand.action_scale()
-        self._nu = base.action_space.shape[0]
+        self._open = hand.open_qpos(np.zeros(hand.nq))[6:]
+        self._to_ctrl = hand.ctrl
+        self._scale = hand.action_scale()
+        self._nu = len(self._scale)
+
+    @classmethod
+    def for_hand(cls, name: str, *, squeeze: float = 0.3) -> ScriptedGrasp:
+        """The controller for a hand by name ("mano" or "shadow"), without an env."""
+        from semgrasp_env.envs.hands import ManoLiftHand, ShadowLiftHand
+
+        hands = {"mano": ManoLiftHand, "shadow": ShadowLiftHand}
+        if name not in hands:
+            raise SemGraspError(f"unknown hand {name!r}; use one of {sorted(hands)}")
+        return cls(hand=hands[name](), squeeze=squeeze)
 
     def __call__(self, obs: NDArray) -> NDArray[np.float32]:
         """Return the action (nu,) for an observation, or (n, nu) for a batch."""
@@ -75,6 +91,34 @@ class ScriptedGrasp:
     ) -> tuple[NDArray[np.float32], Any]:
         """SB3-style: ``(action, state)``; the controller is stateless and deterministic."""
         return self(observation), state
+
+
+class ScriptedResidual(gym.Wrapper):
+    """Actions become residuals on :class:`ScriptedGrasp`: the env receives
+    ``clip(scripted(obs) + action, -1, 1)``.
+
+    A policy trained in this wrapper starts from the scripted baseline (zero action = the
+    baseline) and learns corrections on top of it; :func:`policies.load` adds the scripted
+    action back when the policy was trained so.
+
+    Args:
+        env: A lift environment.
+        squeeze: The :class:`ScriptedGrasp` squeeze.
+    """
+
+    def __init__(self, env: gym.Env, squeeze: float = 0.3) -> None:
+        super().__init__(env)
+        self.controller = ScriptedGrasp(env, squeeze=squeeze)
+        self._obs = None
+
+    def reset(self, **kwargs):
+        self._obs, info = self.env.reset(**kwargs)
+        return self._obs, info
+
+    def step(self, action):
+        full = np.clip(self.controller(self._obs) + np.asarray(action), -1.0, 1.0)
+        self._obs, reward, terminated, truncated, info = self.env.step(full)
+        return self._obs, reward, terminated, truncated, info
 
 
 def _lift_env(env):

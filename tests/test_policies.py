@@ -14,6 +14,7 @@ from policies import layout
 from policies.errors import ConfigError, PolicyFileError
 from semgrasp_env import load_grasps, save_grasps
 from semgrasp_env.cli import main
+from semgrasp_env.controllers import ScriptedGrasp
 
 GRASPS = REPO / "tests" / "data" / "can_power.json"
 TINY = [
@@ -113,6 +114,9 @@ def test_loaded_policy_is_deterministic_and_normalises(run_dir):
     clip = policy._vec_normalize.clip_obs
     normalised = np.clip((obs - rms.mean) / np.sqrt(rms.var + 1e-8), -clip, clip)
     expected, _ = policy.model.predict(normalised.astype(np.float32), deterministic=True)
+    # Trained as residuals on the scripted baseline (the shipped config): added back.
+    assert policy.metadata["env_wrapper"] == "semgrasp_env.controllers.ScriptedResidual"
+    expected = np.clip(ScriptedGrasp.for_hand("mano")(obs) + expected, -1.0, 1.0)
     np.testing.assert_allclose(a1, expected, atol=1e-6)
     raw, _ = policy.model.predict(obs.astype(np.float32), deterministic=True)
     assert not np.allclose(raw, a1)
@@ -335,7 +339,8 @@ def test_hyperparams_parsing_like_rl_zoo(tmp_path):
     [
         ({"policy": "MlpPolicy"}, "n_timesteps is missing"),
         ({"n_timesteps": 10, "n_stepz": 3}, "unknown PPO hyperparameter"),
-        ({"n_timesteps": 10, "env_wrapper": "x"}, "does not support"),
+        ({"n_timesteps": 10, "env_wrapper": "x"}, "env_wrapper .x. is not supported"),
+        ({"n_timesteps": 10, "frame_stack": 4}, "does not support"),
         ({"n_timesteps": 10, "seed": 1}, "set by the training code"),
         ({"n_timesteps": 10, "n_steps": 100, "batch_size": 64}, "not a multiple"),
         ({"n_timesteps": 10, "learning_rate": "exp_1"}, "lin_<initial>"),
@@ -367,6 +372,11 @@ def test_loads_a_model_in_rl_zoo_layout_without_metadata(run_dir, tmp_path):
     (zoo / "SemGrasp-MANOLift-v0.zip").write_bytes((run_dir / layout.MODEL).read_bytes())
     (zoo / "SemGrasp-MANOLift-v0" / layout.VECNORMALIZE).write_bytes(
         (run_dir / layout.VECNORMALIZE).read_bytes()
+    )
+    # rl-zoo3's config.yml: an OrderedDict of the hyperparameters, env_wrapper among them.
+    (zoo / "SemGrasp-MANOLift-v0" / "config.yml").write_text(
+        "!!python/object/apply:collections.OrderedDict\n- - - env_wrapper\n"
+        "    - semgrasp_env.controllers.ScriptedResidual\n  - - n_envs\n    - 4\n"
     )
     policy = policies.load(zoo / "SemGrasp-MANOLift-v0.zip")
     assert policy.hand == "mano" and policy.env_id == "SemGrasp/MANOLift-v0"

@@ -8,12 +8,16 @@
 # minibatches learned fastest of the three settings piloted (approx_kl ~0.27; 10 epochs
 # of 256 gave approx_kl 1-50 on the 51-D MANO action, lr 1e-4 learned slowest);
 # log_std_init -1 (std 0.37 of the [-1, 1] residual) keeps the start near the script.
+# env_wrapper: actions are residuals on the scripted baseline (ScriptedGrasp: approach,
+# squeeze past the reference, lift), so training starts from the baseline's success
+# instead of from a hand that only touches the object; policies.load adds it back.
 
 SemGrasp/MANOLift-v0: &lift-defaults
   normalize: true
   n_envs: 4
   n_timesteps: !!float 5e6
   policy: 'MlpPolicy'
+  env_wrapper: semgrasp_env.controllers.ScriptedResidual
   n_steps: 512
   batch_size: 512
   n_epochs: 5

@@ -48,9 +48,11 @@ class LiftHand(abc.ABC):
         keypoint_sites: Site names (without prefix) whose positions are the keypoints.
         link_bodies: Bodies (without prefix) reported in the per-link contact flags.
         wrist_body: Body (without prefix) that carries the wrist frame.
+        nq: Number of hand qpos (6 wrist + fingers).
     """
 
     name: str
+    nq: int
     prefix: str = "hand/"
     keypoint_sites: tuple[str, ...]
     link_bodies: tuple[str, ...]
@@ -92,6 +94,7 @@ class ManoLiftHand(LiftHand):
     """
 
     name = "mano"
+    nq = NQ
     keypoint_sites = KEYPOINT_SITES
     link_bodies = JOINT_NAMES
     wrist_body = JOINT_NAMES[0]
@@ -150,6 +153,7 @@ class ShadowLiftHand(LiftHand):
     """
 
     name = "shadow"
+    nq = shadow_c.NQ
     keypoint_sites = shadow_c.KEYPOINT_SITES
     link_bodies = (
         "robot0:palm",
