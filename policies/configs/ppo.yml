@@ -7,7 +7,8 @@
 # in a DummyVecEnv measured fastest on 2 cores; lr 3e-4 with 5 epochs of 512-sample
 # minibatches learned fastest of the three settings piloted (approx_kl ~0.27; 10 epochs
 # of 256 gave approx_kl 1-50 on the 51-D MANO action, lr 1e-4 learned slowest);
-# log_std_init -1 (std 0.37 of the [-1, 1] residual) keeps the start near the script.
+# log_std_init -2 (std 0.14 of the [-1, 1] residual): with -1 (std 0.37) exploration noise
+# broke grasps (training-rollout success ~10 % against 44-50 % deterministic); -2 gave 30 %.
 # env_wrapper: actions are residuals on the scripted baseline (ScriptedGrasp: approach,
 # squeeze past the reference, lift), so training starts from the baseline's success
 # instead of from a hand that only touches the object; policies.load adds it back.
@@ -28,7 +29,7 @@ SemGrasp/MANOLift-v0: &lift-defaults
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
 
 SemGrasp/ShadowLift-v0:
   <<: *lift-defaults

@@ -134,7 +134,7 @@ class LiftEnv(gym.Env, EzPickle):
         object_velocity_weight: float = 0.5,
         lift_weight: float = 2.0,
         slide_weight: float = 2.0,
-        success_weight: float = 10.0,
+        success_weight: float = 50.0,
     ) -> None:
         EzPickle.__init__(
             self,
