@@ -13,7 +13,7 @@ from the run's ``evaluations.npz``, the scripted held-out success as a line).
         --heldout FILE [--train FILE] [--png curve.png]
 
 Defaults: policies ``mano`` and ``shadow`` (shipped), held-out ``assets/grasps/heldout.npz``,
-training grasps from the policy's ``policy.json`` (else ``assets/grasps/default.npz``).
+training grasps from the policy's ``policy.json`` (else ``assets/grasps/train.npz``).
 Timings on a shared machine are disturbed by other load: rerun on a quiet one.
 """
 
@@ -56,7 +56,7 @@ def training_grasps(policy: policies.LoadedPolicy, given: Path | None) -> Path |
     recorded = (policy.metadata.get("grasps") or {}).get("path")
     if recorded and Path(recorded).is_file():
         return Path(recorded)
-    default = assets_dir() / "grasps" / "default.npz"
+    default = assets_dir() / "grasps" / "train.npz"
     return default if default.is_file() else None
 
 
