@@ -247,7 +247,7 @@ def test_a_ppo_zip_with_its_vecnormalize_stats_drives_the_hand(tmp_path):
 
     env = make_env("mano", grasps)
     policy = load_policy(resolve_policy(folder, "mano"), env)
-    assert policy.obs_normalizer.obs_rms.mean[0] == pytest.approx(0.25)
+    assert policy._vec_normalize.obs_rms.mean[0] == pytest.approx(0.25)
     obs, _ = env.reset(seed=0, options={"grasp_index": 0})
     a1, _ = policy.predict(obs, deterministic=True)
     a2, _ = policy.predict(obs, deterministic=True)

@@ -19,11 +19,9 @@ fails before any work); :func:`load_policy` builds the controller for one enviro
 from __future__ import annotations
 
 import os
-import pickle
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
 
-import numpy as np
 from numpy.typing import NDArray
 
 from semgrasp_env.errors import AssetError, ConfigError
@@ -33,7 +31,6 @@ __all__ = [
     "VECNORMALIZE_NAME",
     "Policy",
     "PolicySource",
-    "TrainedPolicy",
     "best_policy",
     "load_policy",
     "resolve_policy",
@@ -140,33 +137,6 @@ def best_policy(hand: str) -> str:
     return hand
 
 
-class TrainedPolicy:
-    """A stable-baselines3 model with its VecNormalize observation statistics.
-
-    Args:
-        model: The loaded SB3 model.
-        obs_normalizer: The unpickled ``VecNormalize`` (its statistics only), or None.
-    """
-
-    def __init__(self, model, obs_normalizer=None) -> None:
-        self.model = model
-        self.obs_normalizer = obs_normalizer
-
-    def predict(
-        self,
-        observation: NDArray,
-        state: Any = None,
-        episode_start: Any = None,
-        deterministic: bool = True,
-    ) -> tuple[NDArray, Any]:
-        obs = np.asarray(observation)
-        if self.obs_normalizer is not None:
-            obs = self.obs_normalizer.normalize_obs(obs)
-        return self.model.predict(
-            obs, state=state, episode_start=episode_start, deterministic=deterministic
-        )
-
-
 def load_policy(source: PolicySource, env) -> Policy:
     """Build the controller of ``source`` for ``env`` (a lift env, possibly wrapped).
 
@@ -179,40 +149,16 @@ def load_policy(source: PolicySource, env) -> Policy:
 
         return ScriptedGrasp(env)
     import torch
-    from stable_baselines3 import PPO
+
+    import policies
+    from policies.errors import PolicyFileError
 
     torch.set_num_threads(1)
     try:
-        model = PPO.load(str(source.model), device="cpu")
-    except Exception as exc:  # SB3 raises many types on a foreign file; say which file
-        raise AssetError(
-            f"{source.model}: not a loadable stable-baselines3 PPO model "
-            f"({type(exc).__name__}: {exc})"
-        ) from None
-    for what, have, want in (
-        ("observation", model.observation_space, env.observation_space),
-        ("action", model.action_space, env.action_space),
-    ):
-        if have.shape != want.shape:
-            raise AssetError(
-                f"{source.model}: the policy's {what} space has shape {have.shape}, the "
-                f"environment's {want.shape}; it was trained on another hand or env version"
-            )
-    normalizer = None
-    if source.vecnormalize is not None:
-        try:
-            with open(source.vecnormalize, "rb") as f:
-                normalizer = pickle.load(f)
-            mean = np.asarray(normalizer.obs_rms.mean)
-        except Exception as exc:  # a foreign or truncated pickle
-            raise AssetError(
-                f"{source.vecnormalize}: not VecNormalize statistics ({type(exc).__name__}: "
-                f"{exc}); re-save them with VecNormalize.save()"
-            ) from None
-        if mean.shape != env.observation_space.shape:
-            raise AssetError(
-                f"{source.vecnormalize}: statistics of shape {mean.shape} do not fit the "
-                f"observation shape {env.observation_space.shape}"
-            )
-        normalizer.training = False
-    return TrainedPolicy(model, normalizer)
+        # policies.load applies the saved statistics and, for policies trained as residuals
+        # on the scripted baseline, adds the baseline back.
+        loaded = policies.load(source.model)
+        loaded.check_env(env)
+    except PolicyFileError as exc:
+        raise AssetError(str(exc)) from None
+    return loaded
