@@ -9,21 +9,31 @@
   already logged up to the checkpoint, so the learning curve spans the whole run.
 - :class:`SaveBestBySuccess`: after each evaluation, keeps the model (and its VecNormalize
   statistics) with the best held-out success rate, ties broken by mean reward.
+- :class:`TimedCheckpointCallback`: SB3's CheckpointCallback that also writes
+  ``rl_model_<N>_steps.json`` (steps and training wall time so far) beside each checkpoint,
+  so a run killed without warning (``kill -9``, a machine restart) resumes with its wall
+  time intact.
 """
 
 from __future__ import annotations
 
 import json
+import time
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
 from policies import layout
 from semgrasp_env.envs.success import FAILURES
 
-__all__ = ["GraspEvalCallback", "RewardTermsCallback", "SaveBestBySuccess"]
+__all__ = [
+    "GraspEvalCallback",
+    "RewardTermsCallback",
+    "SaveBestBySuccess",
+    "TimedCheckpointCallback",
+]
 
 
 class RewardTermsCallback(BaseCallback):
@@ -125,3 +135,32 @@ class GraspEvalCallback(EvalCallback):
             self.evaluations_length = [list(r) for r in log["ep_lengths"][keep]]
             if "successes" in log:
                 self.evaluations_successes = [list(s) for s in log["successes"][keep]]
+
+
+class TimedCheckpointCallback(CheckpointCallback):
+    """CheckpointCallback that records the run's wall time beside each checkpoint.
+
+    Args:
+        *args: As CheckpointCallback.
+        wall_time_offset_s: Training seconds before this call (the resumed part of a run).
+        **kwargs: As CheckpointCallback.
+    """
+
+    def __init__(self, *args, wall_time_offset_s: float = 0.0, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.wall_time_offset_s = float(wall_time_offset_s)
+        self._t0 = time.perf_counter()
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            record = {
+                "timesteps": int(self.num_timesteps),
+                "wall_time_s": round(self.wall_time_offset_s + time.perf_counter() - self._t0, 1),
+            }
+            path = Path(self._checkpoint_path(extension="zip")).with_suffix(".json")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(record))
+        return super()._on_step()

@@ -9,7 +9,8 @@
     DIR/best/best_model.zip    model with the best held-out success so far (ties: reward)
     DIR/best/vecnormalize.pkl  its statistics
     DIR/best/best.json         its timesteps, held-out success rate and mean reward
-    DIR/checkpoints/rl_model_<N>_steps.zip, rl_model_vecnormalize_<N>_steps.pkl
+    DIR/checkpoints/rl_model_<N>_steps.zip, rl_model_vecnormalize_<N>_steps.pkl,
+                   rl_model_<N>_steps.json (steps and training wall time up to it)
     DIR/eval/evaluations.npz   EvalCallback log: timesteps, results, ep_lengths, successes
     DIR/tb/PPO_1/              TensorBoard event files
     DIR/monitor/               per-env Monitor CSVs (episode return, length, is_success)

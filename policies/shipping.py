@@ -121,6 +121,7 @@ def _card(hand: str, meta: dict, comparisons: list[Comparison], heldout) -> str:
         f"- seed {meta.get('seed')}, {meta.get('n_envs')} envs, stable-baselines3 "
         f"{(meta.get('versions') or {}).get('stable_baselines3')}",
         f"- hyperparameters: `{json.dumps(meta.get('hyperparams'))}`",
+        *(f"- note: {note}" for note in meta.get("notes", [])),
         "",
         "## Success (one deterministic episode per grasp, Wilson 95 % interval)",
         "```",
@@ -128,8 +129,9 @@ def _card(hand: str, meta: dict, comparisons: list[Comparison], heldout) -> str:
         "```",
         "",
         "## Reproduce",
+        "The command(s) that trained it, in order (later ones resume the run):",
         "```bash",
-        meta.get("command") or "(not recorded)",
+        *(meta.get("commands") or [meta.get("command") or "(not recorded)"]),
         "```",
         "Learning curve: `evaluations.npz` (SB3 EvalCallback log); plot it with "
         "`benchmarks/policy_eval.py`.",

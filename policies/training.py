@@ -120,10 +120,15 @@ def train(
     """
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCallback
+    from stable_baselines3.common.callbacks import ProgressBarCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from policies.callbacks import GraspEvalCallback, RewardTermsCallback, SaveBestBySuccess
+    from policies.callbacks import (
+        GraspEvalCallback,
+        RewardTermsCallback,
+        SaveBestBySuccess,
+        TimedCheckpointCallback,
+    )
 
     gym_id = env_id(hand)
     hp = read_hyperparams(config, gym_id, overrides)
@@ -204,13 +209,16 @@ def train(
                 resume_steps=resumed_steps,
             )
         )
+    previous = _read_json(out / layout.METADATA) if checkpoint is not None else {}
+    previous_wall = _previous_wall_time(checkpoint, previous)
     if checkpoint_freq:
         callbacks.append(
-            CheckpointCallback(
+            TimedCheckpointCallback(
                 save_freq=max(checkpoint_freq // n, 1),
                 save_path=str(out / layout.CHECKPOINT_DIR),
                 name_prefix=layout.CHECKPOINT_PREFIX,
                 save_vecnormalize=True,
+                wall_time_offset_s=previous_wall,
             )
         )
     if progress_bar:
@@ -221,8 +229,10 @@ def train(
         fits, seed, venv,
     )  # fmt: skip
     metadata["command"] = command
+    # Every command of a resumed run, oldest first (reproducing it means running them all).
+    earlier = previous.get("commands") or [c for c in [previous.get("command")] if c]
+    metadata["commands"] = [*earlier, command] if command is not None else list(earlier)
     _write_config(out / layout.CONFIG, hp)
-    previous = _read_json(out / layout.METADATA) if checkpoint is not None else {}
     # Written now (a run in progress can be loaded and evaluated) and completed at the end.
     metadata.update(timesteps=int(model.num_timesteps), complete=False)
     (out / layout.METADATA).write_text(json.dumps(metadata, indent=1))
@@ -238,13 +248,9 @@ def train(
                 tb_log_name="PPO",
             )
     except KeyboardInterrupt:
-        _save_checkpoint(model, out)
-        metadata.update(
-            timesteps=int(model.num_timesteps),
-            wall_time_s=round(
-                float(previous.get("wall_time_s", 0.0)) + time.perf_counter() - t0, 1
-            ),
-        )
+        wall_s = round(previous_wall + time.perf_counter() - t0, 1)
+        _save_checkpoint(model, out, wall_s)
+        metadata.update(timesteps=int(model.num_timesteps), wall_time_s=wall_s)
         (out / layout.METADATA).write_text(json.dumps(metadata, indent=1))
         raise
     finally:
@@ -262,7 +268,7 @@ def train(
     metadata.update(
         timesteps=int(model.num_timesteps),
         complete=True,
-        wall_time_s=round(float(previous.get("wall_time_s", 0.0)) + wall, 1),
+        wall_time_s=round(previous_wall + wall, 1),
         steps_per_s=round(steps / wall, 1) if wall > 0 else None,
         best_eval_success_rate=best,
         resumed_from=str(checkpoint[0]) if checkpoint is not None else None,
@@ -340,7 +346,19 @@ def _resume_point(resume: str | os.PathLike) -> tuple[Path, Path | None]:
     return path, stats if stats.is_file() else None
 
 
-def _save_checkpoint(model, out: Path) -> None:
+def _previous_wall_time(checkpoint: tuple[Path, Path | None] | None, previous: dict) -> float:
+    """Training seconds of a run up to the checkpoint it resumes from (0 for a new run).
+
+    A checkpoint's own ``rl_model_<N>_steps.json`` counts the work kept; the final model's
+    is the run's ``policy.json``. Older checkpoints without a record fall back to it too.
+    """
+    if checkpoint is None:
+        return 0.0
+    record = _read_json(checkpoint[0].with_suffix(".json"))
+    return float(record.get("wall_time_s", previous.get("wall_time_s", 0.0)))
+
+
+def _save_checkpoint(model, out: Path, wall_time_s: float) -> None:
     folder = out / layout.CHECKPOINT_DIR
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{layout.CHECKPOINT_PREFIX}_{model.num_timesteps}_steps.zip"
@@ -348,6 +366,8 @@ def _save_checkpoint(model, out: Path) -> None:
     vec_normalize = model.get_vec_normalize_env()
     if vec_normalize is not None:
         vec_normalize.save(str(layout.checkpoint_stats(path)))
+    record = {"timesteps": int(model.num_timesteps), "wall_time_s": wall_time_s}
+    path.with_suffix(".json").write_text(json.dumps(record))
 
 
 def _best_success(out: Path) -> float | None:
