@@ -4,8 +4,10 @@ For each hand (``mano``, ``shadow``) it scores, with the
 scripted policy (or ``--policy``):
 
 - the bundled default grasps (``assets/grasps/default.npz``, or ``--grasps FILE``);
-- perturbed copies from ``semgrasp_env.synthesis.perturb``: the wrist moved 3 cm
-  ("offset"), the fingers opened ("open"), and both ("both");
+- perturbed copies from ``semgrasp_env.synthesis.perturb``: the wrist moved 3 cm in a
+  random direction ("offset", the issue's perturbation), 3 cm back along the negative palm
+  normal ("back", away from the object), the fingers opened ("open"), and offset and
+  opened together ("both");
 
 and prints the success rate of each set (targets, issue 8: originals >= 80 %, broken
 copies <= 10 %, for both hands) and the ROC AUC of the largest slide between the originals
@@ -30,6 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 #: Perturbations: name -> keyword arguments of ``perturb``.
 PERTURBATIONS = {
     "offset": {"translation_m": 0.03, "rotation_rad": 0.0, "finger_open": 0.0},
+    "back": {"translation_m": 0.03, "rotation_rad": 0.0, "finger_open": 0.0, "direction": "back"},
     "open": {"translation_m": 0.0, "rotation_rad": 0.0, "finger_open": 1.0},
     "both": {"translation_m": 0.03, "rotation_rad": 0.0, "finger_open": 1.0},
 }
@@ -103,6 +106,7 @@ def main() -> int:
                 seed=args.seed,
                 metrics=False,
                 pictures=0,
+                progress=False,
             )
             rows = [json.loads(x) for x in (out / "results.jsonl").open()]
             slides[name] = [r["max_slide_m"] for r in rows if r["status"] == "scored"]
