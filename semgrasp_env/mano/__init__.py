@@ -11,6 +11,8 @@ from semgrasp_env.mano.constants import (
     REST_JOINTS,
 )
 from semgrasp_env.mano.kinematics import joint_frames, keypoints, palm_normal
+from semgrasp_env.mano.model import ManoHandConfig, hand_model, hand_spec
+from semgrasp_env.mano.pose import ManoRangeWarning, QposFit, from_qpos, qpos
 
 __all__ = [
     "FINGERTIP_OFFSET_M",
@@ -21,7 +23,14 @@ __all__ = [
     "NQ",
     "PARENTS",
     "REST_JOINTS",
+    "ManoHandConfig",
+    "ManoRangeWarning",
+    "QposFit",
+    "from_qpos",
+    "hand_model",
+    "hand_spec",
     "joint_frames",
     "keypoints",
     "palm_normal",
+    "qpos",
 ]
