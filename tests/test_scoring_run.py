@@ -297,3 +297,28 @@ def test_both_hands_are_scored_and_reported_apart(tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert "## By object (mano)" in report and "## By object (shadow)" in report
     assert len(list((tmp_path / "pictures").glob("shadow_*.png"))) == 2
+
+
+def test_best_policy_is_the_shipped_one_only_where_its_card_beats_the_scripted(
+    tmp_path, monkeypatch
+):
+    from semgrasp_env.scoring import policy as policy_mod
+
+    monkeypatch.setattr(policy_mod, "shipped_policy_dir", lambda hand: tmp_path / hand)
+    assert policy_mod.best_policy("mano") == "scripted"  # nothing shipped
+    folder = tmp_path / "mano"
+    folder.mkdir()
+    (folder / "model.zip").write_bytes(b"PK")  # resolving checks presence, not content
+    assert policy_mod.best_policy("mano") == "scripted"  # no measurement in its card
+
+    def card(policy_rate, scripted_rate):
+        heldout = {"n": 18, "policy_success_rate": policy_rate}
+        heldout["scripted_success_rate"] = scripted_rate
+        (folder / "policy.json").write_text(json.dumps({"evaluation": {"held-out": heldout}}))
+
+    card(0.6, 0.5)
+    assert policy_mod.best_policy("mano") == "mano"
+    card(0.5, 0.5)
+    assert policy_mod.best_policy("mano") == "scripted"
+    card(0.3, 0.4)
+    assert policy_mod.best_policy("mano") == "scripted"

@@ -13,8 +13,9 @@ def register(subparsers) -> None:
         help="score the bundled default grasps with the best available policy",
         description=(
             "Score the bundled reference grasps (assets/grasps/default.npz) with the "
-            "MANO-like hand and the best policy available (the shipped PPO policy if there "
-            "is one, else the scripted controller: approach, squeeze, lift 10 cm), and "
+            "MANO-like hand and the best policy available (the shipped PPO policy if its "
+            "model card measured a higher held-out success than the scripted controller's, "
+            "else the scripted controller: approach, squeeze, lift 10 cm), and "
             "print the summary: success rate with its 95 %% interval, per object, and the "
             "physical metrics. The full output (results.jsonl, summary.json, report.md) "
             "goes to --out (default: a fresh temporary folder)."
@@ -41,8 +42,8 @@ def run(args: argparse.Namespace) -> int:
     from semgrasp_env.scoring.envs import resolve_hands
 
     hands = resolve_hands(args.hand)
-    policies = {h: best_policy(h) for h in hands}
-    policy = "trained" if all(p != "scripted" for p in policies.values()) else "scripted"
+    chosen = {h: best_policy(h) for h in hands}
+    policy = "trained" if all(p != "scripted" for p in chosen.values()) else "scripted"
     grasps = asset_path("grasps", "default.npz")
     if args.limit is not None:
         if args.limit < 1:

@@ -129,12 +129,26 @@ def resolve_policy(policy: str | os.PathLike, hand: str) -> PolicySource:
 
 
 def best_policy(hand: str) -> str:
-    """The best policy available for ``hand``: its shipped PPO policy, else "scripted"."""
+    """The best policy available for ``hand``: ``hand`` (its shipped PPO policy) or "scripted".
+
+    The shipped policy counts as the better one only if its model card measured a higher
+    held-out success than the scripted controller's (``evaluation["held-out"]`` in its
+    ``policy.json``, written by ``policies.shipping``); otherwise, or without a shipped
+    policy, it is the scripted controller.
+    """
+    import json
+
     try:
         resolve_policy(hand, hand)
     except AssetError:
         return "scripted"
-    return hand
+    try:
+        meta = json.loads((shipped_policy_dir(hand) / "policy.json").read_text())
+        heldout = meta["evaluation"]["held-out"]
+        better = heldout["policy_success_rate"] > heldout["scripted_success_rate"]
+    except (OSError, ValueError, KeyError, TypeError):
+        better = False
+    return hand if better else "scripted"
 
 
 def load_policy(source: PolicySource, env) -> Policy:
