@@ -203,10 +203,14 @@ def test_two_workers_give_the_same_results(tmp_path):
     assert a["success_rate"] == b["success_rate"] and a["metrics"] == b["metrics"]
 
 
-def test_policy_choices(tmp_path):
+def test_policy_choices(tmp_path, monkeypatch):
+    from semgrasp_env.scoring import policy as policy_mod
+
     grasps = can_grasps(1)
-    with pytest.raises(AssetError, match="no trained policy is shipped for the mano hand"):
-        score_grasps(grasps, tmp_path / "a", policy="mano", **FAST)
+    with monkeypatch.context() as patch:  # as if nothing were shipped
+        patch.setattr(policy_mod, "shipped_policy_dir", lambda hand: tmp_path / "none" / hand)
+        with pytest.raises(AssetError, match="no trained policy is shipped for the mano hand"):
+            score_grasps(grasps, tmp_path / "a", policy="mano", **FAST)
     with pytest.raises(ConfigError, match="drives the shadow hand"):
         score_grasps(grasps, tmp_path / "b", policy="shadow", **FAST)
     with pytest.raises(AssetError, match="not found"):
@@ -322,3 +326,16 @@ def test_best_policy_is_the_shipped_one_only_where_its_card_beats_the_scripted(
     assert policy_mod.best_policy("mano") == "scripted"
     card(0.3, 0.4)
     assert policy_mod.best_policy("mano") == "scripted"
+
+
+@pytest.mark.skipif(
+    not (REPO / "policies" / "mano" / "model.zip").is_file(), reason="no MANO policy shipped"
+)
+def test_the_shipped_mano_policy_scores_deterministically(tmp_path):
+    grasps = can_grasps(1)
+    a = score_grasps(grasps, tmp_path / "a", policy="mano", **FAST)
+    score_grasps(grasps, tmp_path / "b", policy="mano", **FAST)
+    assert a["policy"] == "mano" and a["n"] == 1
+    strip = ("seconds",)
+    rows = [{k: v for k, v in lines(tmp_path / d)[0].items() if k not in strip} for d in "ab"]
+    assert rows[0] == rows[1]
