@@ -16,16 +16,17 @@ $(STAMP): pyproject.toml setup.py
 	$(BIN)/python -m pip install -q -e ".[dev]"
 	touch $(STAMP)
 
+# Tool caches stay out of the repository (ours go to the XDG cache dir).
 test: install
-	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	$(BIN)/ruff check --no-cache .
+	$(BIN)/python -m pytest -p no:cacheprovider
 
 demo: install
 	$(BIN)/semgrasp-env demo
 
 lint: install
-	$(BIN)/ruff check .
-	$(BIN)/ruff format --check .
+	$(BIN)/ruff check --no-cache .
+	$(BIN)/ruff format --no-cache --check .
 
 format: install
 	$(BIN)/ruff check --fix .
