@@ -11,9 +11,9 @@ Prints, per configuration (workers, physical metrics on/off):
 
 Target (issue 8): >= 10 grasps/s on 2 cores with the scripted policy.
 
-Grasps: the bundled default set (``assets/grasps/default.npz``) or ``--grasps FILE``;
-until the bundled set exists, the scoring tests' hand-built can grasps (they do not hold,
-so their episodes end early: say so when quoting the figure).
+Grasps: the bundled default set (``assets/grasps/default.npz``) or ``--grasps FILE``.
+Failed lifts end early, so the rate depends on the set: the figure is quoted with the mean
+episode length it prints.
 
     .venv/bin/python benchmarks/score_speed.py                  # 2 workers, metrics on/off
     .venv/bin/python benchmarks/score_speed.py --n 120 --workers 1 2
@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -90,6 +91,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, nargs="+", default=[2])
     parser.add_argument("--hand", choices=("mano", "shadow"), default="mano")
     args = parser.parse_args()
+    load_before = os.getloadavg()[0]
 
     grasps, source = _grasps(args.grasps, args.n)
     rate, steps, steps_full = physics_limit(grasps, args.hand)
@@ -127,7 +129,9 @@ def main() -> None:
     )
     print(f"Episodes took {steps:.0f} of {steps_full} env steps on average (failures end early).")
     print()
-    print("Measured on a machine shared with other jobs: rerun on a quiet one before quoting.")
+    load = os.getloadavg()[0]
+    cpus = os.cpu_count()
+    print(f"Load average before the runs: {load_before:.2f}, after: {load:.2f} on {cpus} CPUs")
 
 
 def _timed(grasps, workers: int, metrics: bool, hand: str):
