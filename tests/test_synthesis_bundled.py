@@ -36,9 +36,13 @@ def test_sets_hold_the_split_the_generator_writes_down(sets):
     default = Counter(g.object for g in sets["default"])
     train = Counter(g.object for g in sets["train"])
     heldout = Counter(g.object for g in sets["heldout"])
-    assert set(default) == set(train) == set(gen.TRAIN_OBJECTS)
+    assert set(train) == set(gen.TRAIN_OBJECTS)
     assert set(heldout) == set(gen.HELDOUT_OBJECTS)
-    assert not set(default) & set(heldout)
+    assert not set(train) & set(heldout)  # the policies never train on a held-out object
+    # The default set covers every bundled object, with grasps of its own (other seeds).
+    assert set(default) == set(gen.TRAIN_OBJECTS) | set(gen.HELDOUT_OBJECTS)
+    bundled = {p.parent.name for p in asset_path("objects").glob("*/meta.json")}
+    assert set(default) == bundled
     assert len(sets["default"]) >= 50 and min(default.values()) >= 5
     assert min(heldout.values()) >= 5 and min(train.values()) >= 5
     everything = sets["default"] + sets["train"] + sets["heldout"]

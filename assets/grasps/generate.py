@@ -5,9 +5,10 @@
 
 Writes three sets:
 
-- ``default.npz``: the training objects, candidates kept only if the scripted lift in
+- ``default.npz``: every bundled object, candidates kept only if the scripted lift in
   ``MANOLiftEnv`` holds them (``physics_check="lift"``): good reference grasps, for the demo
-  and for checking that scoring tells good from broken grasps;
+  and for checking that scoring tells good from broken grasps (the held-out objects' grasps
+  here come from other seeds than ``heldout.npz``'s, so the two sets share no grasp);
 - ``train.npz``: the training objects again (other seeds), with the geometric checks only
   (``physics_check="none"``: penetration, fingers in contact, the wrench test), as a
   generator would hand them over, not selected by any simulation: what the PPO policies
@@ -50,11 +51,11 @@ GRASPS_PER_OBJECT = 6
 MAX_ROUNDS = 12
 
 
-#: Each set: its objects, grasps per object, physics filter and seed salt.
+#: Each set: its groups of (objects, seed salt), grasps per object, physics filter.
 SETS = {
-    "default": (TRAIN_OBJECTS, GRASPS_PER_OBJECT, "lift", ""),
-    "train": (TRAIN_OBJECTS, 8, "none", "/train"),
-    "heldout": (HELDOUT_OBJECTS, GRASPS_PER_OBJECT, "none", ""),
+    "default": (((TRAIN_OBJECTS, ""), (HELDOUT_OBJECTS, "/default")), GRASPS_PER_OBJECT, "lift"),
+    "train": (((TRAIN_OBJECTS, "/train"),), 8, "none"),
+    "heldout": (((HELDOUT_OBJECTS, ""),), GRASPS_PER_OBJECT, "none"),
 }
 
 
@@ -87,7 +88,8 @@ def _cache_file(name: str, n: int, config, salt: str = "") -> Path:
 
 def object_grasps(name: str, n: int, config, salt: str = ""):
     """Synthesise (or read from the cache) ``n`` grasps of one object; ``salt`` changes
-    the seed and the ids (``mug-000`` for the default set, ``mug-train-000`` for train)."""
+    the seed and the ids (``mug-000`` for the default set, ``mug-train-000`` for train,
+    ``bowl-default-000`` for a held-out object in the default set)."""
     from semgrasp_env.grasp_io import load_grasps, save_grasps
     from semgrasp_env.synthesis import synthesize
 
@@ -114,12 +116,12 @@ def main(argv=None) -> int:
     from semgrasp_env.synthesis import SynthesisConfig
 
     failed = []
-    for set_name, (names, per_object, physics_check, salt) in SETS.items():
+    for set_name, (groups, per_object, physics_check) in SETS.items():
         if args.sets and set_name not in args.sets:
             continue
         config = SynthesisConfig(max_rounds=MAX_ROUNDS, physics_check=physics_check)
         grasps = []
-        for name in names:
+        for name, salt in ((name, salt) for names, salt in groups for name in names):
             if args.only is not None and name not in args.only:
                 continue
             start = time.perf_counter()
