@@ -320,9 +320,9 @@ def test_best_policy_is_the_shipped_one_only_where_its_card_beats_the_scripted(
         heldout["scripted_success_rate"] = scripted_rate
         (folder / "policy.json").write_text(json.dumps({"evaluation": {"held-out": heldout}}))
 
-    card(0.6, 0.5)
+    card(0.6, 0.5)  # 10 points above: the margin of "beats the scripted baseline"
     assert policy_mod.best_policy("mano") == "mano"
-    card(0.5, 0.5)
+    card(0.55, 0.5)
     assert policy_mod.best_policy("mano") == "scripted"
     card(0.3, 0.4)
     assert policy_mod.best_policy("mano") == "scripted"

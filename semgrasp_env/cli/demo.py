@@ -14,8 +14,8 @@ def register(subparsers) -> None:
         description=(
             "Score the bundled reference grasps (assets/grasps/default.npz) with the "
             "MANO-like hand and the best policy available (the shipped PPO policy if its "
-            "model card measured a higher held-out success than the scripted controller's, "
-            "else the scripted controller: approach, squeeze, lift 10 cm), and "
+            "model card measured a held-out success at least 10 points above the scripted "
+            "controller's, else the scripted controller: approach, squeeze, lift 10 cm), and "
             "print the summary: success rate with its 95 %% interval, per object, and the "
             "physical metrics. The full output (results.jsonl, summary.json, report.md) "
             "goes to --out (default: a fresh temporary folder)."

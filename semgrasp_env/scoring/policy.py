@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from semgrasp_env.errors import AssetError, ConfigError
 
 __all__ = [
+    "BEATS_SCRIPTED_BY",
     "POLICY_NAMES",
     "VECNORMALIZE_NAME",
     "Policy",
@@ -128,13 +129,19 @@ def resolve_policy(policy: str | os.PathLike, hand: str) -> PolicySource:
     return _from_path(Path(name).expanduser(), f"policy {name!r}")
 
 
+#: Held-out success margin over the scripted controller (a fraction) from which a shipped
+#: policy is preferred to it.
+BEATS_SCRIPTED_BY = 0.10
+
+
 def best_policy(hand: str) -> str:
     """The best policy available for ``hand``: ``hand`` (its shipped PPO policy) or "scripted".
 
-    The shipped policy counts as the better one only if its model card measured a higher
-    held-out success than the scripted controller's (``evaluation["held-out"]`` in its
-    ``policy.json``, written by ``policies.shipping``); otherwise, or without a shipped
-    policy, it is the scripted controller.
+    The shipped policy counts as the better one only if its model card measured a held-out
+    success at least :data:`BEATS_SCRIPTED_BY` above the scripted controller's
+    (``evaluation["held-out"]`` in its ``policy.json``, written by ``policies.shipping``;
+    the margin by which issue 7 defines "beats the scripted baseline"); otherwise, or
+    without a shipped policy, it is the scripted controller.
     """
     import json
 
@@ -145,7 +152,8 @@ def best_policy(hand: str) -> str:
     try:
         meta = json.loads((shipped_policy_dir(hand) / "policy.json").read_text())
         heldout = meta["evaluation"]["held-out"]
-        better = heldout["policy_success_rate"] > heldout["scripted_success_rate"]
+        margin = heldout["policy_success_rate"] - heldout["scripted_success_rate"]
+        better = margin >= BEATS_SCRIPTED_BY - 1e-9
     except (OSError, ValueError, KeyError, TypeError):
         better = False
     return hand if better else "scripted"
