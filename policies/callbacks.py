@@ -149,18 +149,16 @@ class TimedCheckpointCallback(CheckpointCallback):
     def __init__(self, *args, wall_time_offset_s: float = 0.0, **kwargs):
         super().__init__(*args, **kwargs)
         self.wall_time_offset_s = float(wall_time_offset_s)
-        self._t0 = time.perf_counter()
+        self._t0 = 0.0
 
     def _on_training_start(self) -> None:
         self._t0 = time.perf_counter()
 
     def _on_step(self) -> bool:
-        if self.n_calls % self.save_freq == 0:
-            record = {
-                "timesteps": int(self.num_timesteps),
-                "wall_time_s": round(self.wall_time_offset_s + time.perf_counter() - self._t0, 1),
-            }
-            path = Path(self._checkpoint_path(extension="zip")).with_suffix(".json")
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(record))
-        return super()._on_step()
+        saving = self.n_calls % self.save_freq == 0
+        keep_going = super()._on_step()
+        if saving:
+            wall_s = self.wall_time_offset_s + time.perf_counter() - self._t0
+            path = self._checkpoint_path(extension="zip")
+            layout.write_checkpoint_record(path, self.num_timesteps, wall_s)
+        return keep_going

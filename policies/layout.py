@@ -21,6 +21,7 @@ A shipped policy (``policies/mano``, ``policies/shadow``) is ``model.zip`` +
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -36,9 +37,11 @@ __all__ = [
     "MONITOR_DIR",
     "TENSORBOARD_DIR",
     "VECNORMALIZE",
+    "checkpoint_record",
     "checkpoint_stats",
     "checkpoint_steps",
     "latest_checkpoint",
+    "write_checkpoint_record",
 ]
 
 MODEL = "model.zip"
@@ -70,6 +73,17 @@ def checkpoint_stats(path: str | Path) -> Path:
     if steps is None:
         return path.with_name(VECNORMALIZE)
     return path.with_name(f"{CHECKPOINT_PREFIX}_vecnormalize_{steps}_steps.pkl")
+
+
+def checkpoint_record(path: str | Path) -> Path:
+    """Return the ``.json`` beside checkpoint ``path`` that holds its steps and wall time."""
+    return Path(path).with_suffix(".json")
+
+
+def write_checkpoint_record(path: str | Path, timesteps: int, wall_time_s: float) -> None:
+    """Write the steps and training wall time (s) of checkpoint ``path`` beside it."""
+    record = {"timesteps": int(timesteps), "wall_time_s": round(float(wall_time_s), 1)}
+    checkpoint_record(path).write_text(json.dumps(record))
 
 
 def latest_checkpoint(run_dir: str | Path) -> Path | None:

@@ -354,7 +354,7 @@ def _previous_wall_time(checkpoint: tuple[Path, Path | None] | None, previous: d
     """
     if checkpoint is None:
         return 0.0
-    record = _read_json(checkpoint[0].with_suffix(".json"))
+    record = _read_json(layout.checkpoint_record(checkpoint[0]))
     return float(record.get("wall_time_s", previous.get("wall_time_s", 0.0)))
 
 
@@ -366,8 +366,7 @@ def _save_checkpoint(model, out: Path, wall_time_s: float) -> None:
     vec_normalize = model.get_vec_normalize_env()
     if vec_normalize is not None:
         vec_normalize.save(str(layout.checkpoint_stats(path)))
-    record = {"timesteps": int(model.num_timesteps), "wall_time_s": wall_time_s}
-    path.with_suffix(".json").write_text(json.dumps(record))
+    layout.write_checkpoint_record(path, model.num_timesteps, wall_time_s)
 
 
 def _best_success(out: Path) -> float | None:

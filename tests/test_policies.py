@@ -154,11 +154,11 @@ def test_resume_continues_the_run_and_its_learning_curve(run_dir, tmp_path, gras
     shutil.copytree(run_dir, out)
     ckpt = out / layout.CHECKPOINT_DIR / "rl_model_512_steps.zip"
     # Each checkpoint records the wall time so far, so a run killed without warning keeps it.
-    record = json.loads(ckpt.with_suffix(".json").read_text())
+    record = json.loads(layout.checkpoint_record(ckpt).read_text())
     first = json.loads((out / layout.METADATA).read_text())
     assert record["timesteps"] == 512 and 0 < record["wall_time_s"] <= first["wall_time_s"]
     record["wall_time_s"] = 1000.0  # as if the first 512 steps had taken 1000 s
-    ckpt.with_suffix(".json").write_text(json.dumps(record))
+    layout.checkpoint_record(ckpt).write_text(json.dumps(record))
     result = policies.train(
         "mano", train, out, timesteps=1536, resume=ckpt, eval_grasps=heldout, seed=3,
         overrides=TINY_OVERRIDES, eval_freq=512, checkpoint_freq=0, progress_bar=False,
