@@ -258,15 +258,7 @@ class MeshSDF:
         # Trilinear upsampling of the coarse grid to every fine point.
         u = (pts - self.origin) / (self.voxel * step)
         i0 = np.minimum(np.floor(u).astype(int), coarse_shape - 2)
-        t = u - i0
-        dist = np.zeros(len(pts))
-        for dx in (0, 1):
-            wx = t[:, 0] if dx else 1 - t[:, 0]
-            for dy in (0, 1):
-                wy = t[:, 1] if dy else 1 - t[:, 1]
-                for dz in (0, 1):
-                    wz = t[:, 2] if dz else 1 - t[:, 2]
-                    dist += wx * wy * wz * coarse[i0[:, 0] + dx, i0[:, 1] + dy, i0[:, 2] + dz]
+        dist = _trilinear(coarse, i0, u - i0)
         # Exact values within the band, widened by the interpolation error of the coarse
         # grid (at most half a coarse cell diagonal for a 1-Lipschitz distance).
         band = _EXACT_BAND_M + 0.5 * np.sqrt(3.0) * self.voxel * step
@@ -278,8 +270,7 @@ class MeshSDF:
     def surface(self) -> _Surface:
         """The subdivided mesh used for exact closest-point queries."""
         if self._surface is None:
-            edge = max(0.004, float(np.max(self.mesh.extents)) / 40.0)
-            self._surface = _Surface(self.mesh, edge)
+            self._surface = _surface_of(self.mesh)
         return self._surface
 
     def closest(self, points: ArrayLike) -> ClosestPoints:
@@ -297,17 +288,7 @@ class MeshSDF:
         outside = np.linalg.norm(p - clamped, axis=-1)
         u = (clamped - self.origin) / self.voxel
         i0 = np.clip(np.floor(u).astype(int), 0, np.array(self.shape) - 2)
-        t = u - i0
-        g = self.grid
-        val = np.zeros(len(p))
-        for dx in (0, 1):
-            wx = t[:, 0] if dx else 1 - t[:, 0]
-            for dy in (0, 1):
-                wy = t[:, 1] if dy else 1 - t[:, 1]
-                for dz in (0, 1):
-                    wz = t[:, 2] if dz else 1 - t[:, 2]
-                    val += wx * wy * wz * g[i0[:, 0] + dx, i0[:, 1] + dy, i0[:, 2] + dz]
-        return val + outside
+        return _trilinear(self.grid, i0, u - i0) + outside
 
     def torch(self, points):
         """Interpolated signed distance of a torch tensor of points (..., 3) (differentiable).
@@ -347,8 +328,25 @@ class MeshSDF:
 def closest_points_on_mesh(mesh: trimesh.Trimesh, points: ArrayLike) -> ClosestPoints:
     """Exact closest points of (N, 3) points on a mesh, with signed distances (no grid)."""
     _check_mesh(mesh)
-    edge = max(0.004, float(np.max(mesh.extents)) / 40.0)
-    return _Surface(mesh, edge).closest(np.asarray(points, dtype=float))
+    return _surface_of(mesh).closest(np.asarray(points, dtype=float))
+
+
+def _surface_of(mesh: trimesh.Trimesh) -> _Surface:
+    """The mesh subdivided for exact closest-point queries (edges <= max(4 mm, extent / 40))."""
+    return _Surface(mesh, max(0.004, float(np.max(mesh.extents)) / 40.0))
+
+
+def _trilinear(grid: NDArray, i0: NDArray, t: NDArray) -> NDArray[np.float64]:
+    """Trilinear interpolation in ``grid`` at cells ``i0`` (N, 3) with fractions ``t`` (N, 3)."""
+    val = np.zeros(len(t))
+    for dx in (0, 1):
+        wx = t[:, 0] if dx else 1 - t[:, 0]
+        for dy in (0, 1):
+            wy = t[:, 1] if dy else 1 - t[:, 1]
+            for dz in (0, 1):
+                wz = t[:, 2] if dz else 1 - t[:, 2]
+                val += wx * wy * wz * grid[i0[:, 0] + dx, i0[:, 1] + dy, i0[:, 2] + dz]
+    return val
 
 
 def _read_grid(path: Path | None, shape) -> NDArray[np.float32] | None:
