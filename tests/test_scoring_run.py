@@ -98,20 +98,9 @@ def test_partly_malformed_file_scores_the_good_entries(tmp_path, capsys):
     mesh = dict(entries[0], id="ghost", object="meshes/ghost.obj")
     path.write_text(json.dumps([entries[0], bad_shape, teapot, entries[1], mesh]))
     out = tmp_path / "out"
-    code = main(
-        [
-            "score",
-            str(path),
-            "--out",
-            str(out),
-            "--workers",
-            "1",
-            "--quiet",
-            "--pictures",
-            "0",
-            "--no-metrics",
-        ]
-    )
+    argv = ["score", str(path), "--out", str(out), "--workers", "1", "--quiet"]
+    argv += ["--pictures", "0", "--no-metrics"]
+    code = main(argv)
     captured = capsys.readouterr()
     assert code == 1, captured.err
     assert "Traceback" not in captured.out + captured.err
@@ -131,23 +120,7 @@ def test_partly_malformed_file_scores_the_good_entries(tmp_path, capsys):
     report = (out / "report.md").read_text()
     assert "## Not scored" in report and "teapot" in report
     # A rerun skips both the scored and the rejected entries.
-    assert (
-        main(
-            [
-                "score",
-                str(path),
-                "--out",
-                str(out),
-                "--workers",
-                "1",
-                "--quiet",
-                "--pictures",
-                "0",
-                "--no-metrics",
-            ]
-        )
-        == 1
-    )
+    assert main(argv) == 1
     assert len(lines(out)) == len(rows)
     # Nothing valid at all: exit 2 with the reasons.
     path.write_text(json.dumps([teapot]))
