@@ -1,16 +1,17 @@
 """Speed of the lift environments against raw MuJoCo and against gymnasium-robotics.
 
-1. For each hand: episodes with the scripted controller; the same controls are then
-   replayed with bare ``mj_step`` on the same compiled model from the same reset states.
-   Prints physics steps/s of both and their ratio (target >= 0.9): the cost of the
-   environment's observation, reward and bookkeeping.
+1. For each hand: episodes with the scripted controller, timed through ``env.step`` with
+   their recorded actions, and the same controls replayed with bare ``mj_step`` on the
+   same compiled model from the same reset states; each side's fastest of ``--repeats``
+   alternating passes counts. Prints physics steps/s of both and their ratio (target
+   >= 0.9): the cost of the environment's observation, reward and bookkeeping.
 2. ShadowLift against gymnasium-robotics' HandManipulateBlock-v1, physics steps/s side by
    side. HandManipulateBlock crashes at reset with MuJoCo >= 3.17, so it runs in a separate
    venv with mujoco==3.2.7 (``--peer-python``; create it with
    ``python3 -m venv /work/peer-venv && /work/peer-venv/bin/pip install mujoco==3.2.7
    gymnasium-robotics``). Skipped with a note when that interpreter is missing.
 
-    .venv/bin/python benchmarks/env_speed.py [--episodes 10] [--peer-python PATH]
+    .venv/bin/python benchmarks/env_speed.py [--episodes 24] [--repeats 3] [--peer-python PATH]
 """
 
 from __future__ import annotations
@@ -59,9 +60,11 @@ def grasp_file() -> Path:
     return Path(__file__).resolve().parents[1] / "tests" / "data" / "can_power.json"
 
 
-def measure(env_id: str, episodes: int) -> dict:
-    """Each episode twice, back to back (so machine load hits both alike): through the
-    env, then its recorded controls replayed with bare mj_step from the same reset state."""
+def measure(env_id: str, episodes: int, repeats: int) -> dict:
+    """Each episode is played once with the scripted controller to record its actions, then
+    ``repeats`` times through ``env.step`` and ``repeats`` times as a bare mj_step replay
+    of the controls the env set, alternating (so machine load hits both alike) and
+    keeping each side's fastest pass (as ``timeit`` does: the least disturbed one)."""
     env = gym.make(env_id, grasps=str(grasp_file()))
     u = env.unwrapped
     controller = ScriptedGrasp(env)
@@ -71,28 +74,37 @@ def measure(env_id: str, episodes: int) -> dict:
     for ep in range(episodes):
         options = {"grasp_index": ep % n_grasps}
         obs, _ = env.reset(seed=ep, options=options)
-        controls, active = [], []
+        actions, controls, active = [], [], []
         done = False
         while not done:
-            action = controller(obs)
-            t0 = time.perf_counter()
-            obs, _, terminated, truncated, _ = env.step(action)
-            env_time += time.perf_counter() - t0
+            actions.append(controller(obs))
+            obs, _, terminated, truncated, _ = env.step(actions[-1])
             controls.append(u.data.ctrl.copy())
             active.append(u.data.eq_active.copy())
-            steps += 1
             done = terminated or truncated
         final = u.data.qpos.copy()
-        env.reset(seed=ep, options=options)
-        m, d = u.model, u.data
-        t0 = time.perf_counter()
-        for ctrl, eq in zip(controls, active, strict=True):
-            d.eq_active[:] = eq
-            d.ctrl[:] = ctrl
-            mujoco.mj_step(m, d, nstep=u.frame_skip)
-        raw_time += time.perf_counter() - t0
-        if not np.allclose(d.qpos, final, atol=1e-6):
-            raise RuntimeError(f"{env_id}: the replay of episode {ep} diverged from the env")
+        best_env = best_raw = np.inf
+        for _ in range(repeats):
+            env.reset(seed=ep, options=options)
+            t0 = time.perf_counter()
+            for action in actions:
+                env.step(action)
+            best_env = min(best_env, time.perf_counter() - t0)
+            if not np.array_equal(u.data.qpos, final):
+                raise RuntimeError(f"{env_id}: episode {ep} is not deterministic")
+            env.reset(seed=ep, options=options)
+            m, d = u.model, u.data
+            t0 = time.perf_counter()
+            for ctrl, eq in zip(controls, active, strict=True):
+                d.eq_active[:] = eq
+                d.ctrl[:] = ctrl
+                mujoco.mj_step(m, d, nstep=u.frame_skip)
+            best_raw = min(best_raw, time.perf_counter() - t0)
+            if not np.allclose(d.qpos, final, atol=1e-6):
+                raise RuntimeError(f"{env_id}: the replay of episode {ep} diverged from the env")
+        env_time += best_env
+        raw_time += best_raw
+        steps += len(actions)
     env.close()
     physics_steps = steps * u.frame_skip
     return {
@@ -107,7 +119,8 @@ def measure(env_id: str, episodes: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--episodes", type=int, default=24)
+    parser.add_argument("--repeats", type=int, default=3, help="timed passes per episode")
     parser.add_argument("--peer-python", default="/work/peer-venv/bin/python")
     parser.add_argument("--peer-steps", type=int, default=2000)
     args = parser.parse_args()
@@ -118,7 +131,7 @@ def main() -> None:
     )
     shadow = None
     for env_id in ("SemGrasp/MANOLift-v0", "SemGrasp/ShadowLift-v0"):
-        r = measure(env_id, args.episodes)
+        r = measure(env_id, args.episodes, args.repeats)
         shadow = r if "Shadow" in env_id else shadow
         print(
             f"{env_id:<26} {r['env_rate']:17.0f} {r['raw_rate']:14.0f} {r['ratio']:6.3f} "

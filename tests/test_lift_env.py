@@ -202,6 +202,26 @@ def test_observation_matches_a_direct_computation(env):
     assert obs[L["phase"]].tolist() == [0, 0, 1, 0]
 
 
+def test_contact_flags_match_the_contact_list(env):
+    """A link's flag is 1 exactly when one of its geoms touches one of the object's."""
+    u = env.unwrapped
+    controller = ScriptedGrasp(env, squeeze=1.0)
+    obs, _ = env.reset(seed=0)
+    most = 0
+    for _ in range(60):
+        obs, *_ = env.step(controller(obs))
+        scene, d = u._scene, u.data
+        touching = np.zeros(len(u.hand.link_bodies))
+        for i in range(d.ncon):
+            g = d.contact[i].geom
+            for mine, other in ((g[0], g[1]), (g[1], g[0])):
+                if scene.link_of_geom[mine] >= 0 and other in scene.object_geoms:
+                    touching[scene.link_of_geom[mine]] = 1.0
+        np.testing.assert_array_equal(obs[u.layout["contacts"]], touching)
+        most = max(most, int(touching.sum()))
+    assert most >= 2  # the closing hand touched the object with several links
+
+
 def test_dgrasp_protocol_drops_the_table_and_holds_the_wrist():
     env = gym.make("SemGrasp/MANOLift-v0", grasps=str(GRASPS), protocol="dgrasp").unwrapped
     controller = ScriptedGrasp(env)

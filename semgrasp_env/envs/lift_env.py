@@ -17,6 +17,7 @@ import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, ClassVar, NamedTuple
 
 import gymnasium as gym
@@ -202,8 +203,18 @@ class LiftEnv(gym.Env, EzPickle):
             -np.inf, np.inf, shape=(self.layout.size,), dtype=np.float64
         )
         self._grasp_index = 0
-        # One-hot phase rows with room for phase progress and time (the observation's tail).
-        self._phase_rows = np.hstack([np.eye(4), np.zeros((4, 2))])
+        self._phase_rows = np.eye(4)  # one-hot phase
+        self._obs_size = self.layout.size
+        self._duration = self.protocol.duration
+        self._n_links = len(self.hand.link_bodies)
+        L = self.layout
+        wrist = L["wrist_error"]
+        self._slices = SimpleNamespace(
+            **L,
+            # sensordata carries these 18 values in observation order (see _observation)
+            object_to_target=slice(L["object_pos"].start, wrist.start + 3),
+            wrist_rot_error=slice(wrist.start + 3, wrist.stop),
+        )
         self._k3 = 3 * len(self.hand.keypoint_sites)
         self._phase_names = self.protocol.phases
         # The protocol's schedule at every step (index: steps taken), computed once.
@@ -305,7 +316,9 @@ class LiftEnv(gym.Env, EzPickle):
         scene, m, d = self._scene, self._scene.model, self._scene.data
         self._R_obj0, self._t_obj0 = R, t
         self._ref = ref
+        self._ref_fingers = ref.qpos[6:]
         self._ref_contacts = near
+        self._n_ref_contacts = float(near.sum())
         self._open = self.hand.open_qpos(ref.qpos)
         self._closing = ref.qpos - self._open
         self._up = np.array([0.0, 0.0, 1.0])
@@ -329,6 +342,9 @@ class LiftEnv(gym.Env, EzPickle):
         d.ctrl[:] = self._ctrl_targets[0]
         mujoco.mj_forward(m, d)
         self._warnings0 = scene.warning_count()
+        # Views into the data read every step (slices of MjData's arrays, never copies).
+        self._q, self._qd = d.qpos[scene.finger_qpos], d.qvel[scene.finger_qvel]
+        self._sd = d.sensordata[scene.sensors]
         self._released = False
         self._rel_traj: list[NDArray] = []
         self._z_traj: list[float] = []
@@ -378,19 +394,25 @@ class LiftEnv(gym.Env, EzPickle):
             d.mocap_pos[scene.table_mocap, 2] = -self.protocol.table_drop_m * s.lift
         self._target = self._targets[k]
         d.mocap_pos[scene.target_mocap] = self._mocap_targets[k]
-        ctrl = self._ctrl_targets[k] + np.clip(action, -1.0, 1.0) * self._scale
-        np.clip(ctrl, scene.ctrl_lo, scene.ctrl_hi, out=d.ctrl)
+        # clip(action, -1, 1) * scale + scripted target, then clipped to the control range
+        # (ufuncs with out=: np.clip's wrapper costs microseconds per call).
+        ctrl = np.array(action, dtype=np.float64)
+        np.minimum(np.maximum(ctrl, -1.0, out=ctrl), 1.0, out=ctrl)
+        np.multiply(ctrl, self._scale, out=ctrl)
+        np.add(ctrl, self._ctrl_targets[k], out=ctrl)
+        np.minimum(np.maximum(ctrl, scene.ctrl_lo, out=ctrl), scene.ctrl_hi, out=d.ctrl)
         mujoco.mj_step(m, d, nstep=self.frame_skip)
-        # MuJoCo resets the data when it meets a bad qpos/qvel/qacc and counts a warning.
-        unstable = scene.warning_count() > self._warnings0 or not math.isfinite(d.qpos.sum())
+        # MuJoCo resets the data when it meets a bad (NaN, inf or huge) qpos/qvel/qacc and
+        # counts a warning, so a warning is the one sign of instability to look for.
+        unstable = scene.warning_count() > self._warnings0
 
         if unstable:
-            obs, self._kp_dist = np.zeros(self.layout.size), 0.0
+            obs, self._kp_dist = np.zeros(self._obs_size), 0.0
         else:
             obs = self._observation(s)
         # The object's position in the wrist frame is a sensor (see the observation).
         k = 2 * self._k3
-        rel, z = d.sensordata[scene.sensors][k : k + 3].copy(), d.xpos[scene.object_body, 2]
+        rel, z = self._sd[k : k + 3].copy(), d.xpos[scene.object_body, 2]
         if self._released and not unstable:
             self._rel_traj.append(rel)
             self._z_traj.append(z)
@@ -421,7 +443,7 @@ class LiftEnv(gym.Env, EzPickle):
         terms = self._reward_terms(obs, terminated)
         reward = float(sum(terms.values()))
         success = bool(terminated and self._verdict is not None and self._verdict.success)
-        info = {_REWARD_KEYS[k]: v for k, v in terms.items()}
+        info = terms  # the reward_* terms, then the rest
         info["is_success"] = success
         info["max_slide_m"] = float(self._max_slide)
         info["lift_m"] = float(self._lift)
@@ -451,54 +473,47 @@ class LiftEnv(gym.Env, EzPickle):
 
     def _contacts(self) -> NDArray[np.float64]:
         d, scene = self._scene.data, self._scene
-        flags = np.zeros(len(self.hand.link_bodies))
+        flags = np.zeros(self._n_links)
         n = d.ncon
         if n:
-            g = d.contact.geom[:n]
-            l0, l1 = scene.link_of_geom[g[:, 0]], scene.link_of_geom[g[:, 1]]
-            o0, o1 = scene.is_object_geom[g[:, 0]], scene.is_object_geom[g[:, 1]]
-            flags[l0[o1 & (l0 >= 0)]] = 1.0
-            flags[l1[o0 & (l1 >= 0)]] = 1.0
+            g = d.contact.geom[:n]  # (n, 2)
+            link = scene.object_contact_link[g[:, 0], g[:, 1]]
+            flags[link[link >= 0]] = 1.0
         return flags
 
     def _observation(self, s: Schedule) -> NDArray[np.float64]:
-        scene, d = self._scene, self._scene.data
-        q = d.qpos[scene.hand_qpos]
-        qd = d.qvel[scene.hand_qvel]
-        sd = d.sensordata[scene.sensors]  # layout: semgrasp_env.envs.scene.SENSOR_PREFIX
-        k3 = self._k3
-        kp_error = sd[k3 : 2 * k3] - sd[:k3]
-        self._kp_dist = float(np.sqrt((kp_error * kp_error).reshape(-1, 3).sum(axis=1)).sum())
-        self._kp_dist /= k3 // 3
-        rot_error = np.empty(3)
-        mujoco.mju_quat2Vel(rot_error, sd[2 * k3 + 18 : 2 * k3 + 22], 1.0)
-        tail = self._phase_rows[s.phase].copy()
-        tail[-2:] = s.progress, min(self._step_count * self.dt / self.protocol.duration, 1.0)
-        return np.concatenate(
-            [
-                q[6:],
-                0.1 * qd[6:],
-                self._ref.qpos[6:] - q[6:],
-                kp_error,
-                sd[2 * k3 : 2 * k3 + 18],  # object pose and velocity, wrist target position
-                rot_error,
-                self._contacts(),
-                tail,
-            ]
-        )
+        # Filled slice by slice in place (see semgrasp_env.envs.observation for the layout);
+        # sd follows semgrasp_env.envs.scene.SENSOR_PREFIX.
+        sd, q, k3, L = self._sd, self._q, self._k3, self._slices
+        obs = np.empty(self._obs_size)
+        obs[L.finger_qpos] = q
+        np.multiply(self._qd, 0.1, out=obs[L.finger_qvel])
+        np.subtract(self._ref_fingers, q, out=obs[L.finger_error])
+        kp_error = obs[L.keypoint_error]
+        np.subtract(sd[k3 : 2 * k3], sd[:k3], out=kp_error)
+        e = kp_error.reshape(-1, 3)
+        self._kp_dist = float(np.sqrt(np.einsum("ij,ij->i", e, e)).sum()) / (k3 // 3)
+        obs[L.object_to_target] = sd[2 * k3 : 2 * k3 + 18]  # object pose, velocity; target
+        mujoco.mju_quat2Vel(obs[L.wrist_rot_error], sd[2 * k3 + 18 : 2 * k3 + 22], 1.0)
+        obs[L.contacts] = self._contacts()
+        obs[L.phase] = self._phase_rows[s.phase]
+        obs[L.phase_progress] = s.progress
+        obs[L.time] = min(self._step_count * self.dt / self._duration, 1.0)
+        return obs
 
     # ------------------------------------------------------------------ reward
     def _reward_terms(self, obs: NDArray, terminated: bool) -> dict[str, float]:
-        L = self.layout
+        """The reward terms by their ``info`` keys (``reward_<term>``); reward = their sum."""
+        L = self._slices
         released = self._released
         return {
-            "keypoints": self.reward_keypoints(self._kp_dist),
-            "pose": self.reward_pose(obs[L["finger_error"]]),
-            "contact": self.reward_contact(obs[L["contacts"]]),
-            "object_velocity": self.reward_object_velocity(obs[L["object_linvel"]], released),
-            "lift": self.reward_lift(released),
-            "slide": self.reward_slide(released),
-            "success": self.reward_success(terminated),
+            "reward_keypoints": self.reward_keypoints(self._kp_dist),
+            "reward_pose": self.reward_pose(obs[L.finger_error]),
+            "reward_contact": self.reward_contact(obs[L.contacts]),
+            "reward_object_velocity": self.reward_object_velocity(obs[L.object_linvel], released),
+            "reward_lift": self.reward_lift(released),
+            "reward_slide": self.reward_slide(released),
+            "reward_success": self.reward_success(terminated),
         }
 
     def reward_keypoints(self, mean_distance: float) -> float:
@@ -512,10 +527,10 @@ class LiftEnv(gym.Env, EzPickle):
 
     def reward_contact(self, contacts: NDArray) -> float:
         """Share of the reference's contact links that touch the object."""
-        wanted = self._ref_contacts
-        if wanted.sum() == 0:
+        n_wanted = self._n_ref_contacts
+        if n_wanted == 0:
             return 0.0
-        return self._weights["contact"] * float((contacts * wanted).sum() / wanted.sum())
+        return self._weights["contact"] * float(contacts @ self._ref_contacts) / n_wanted
 
     def reward_object_velocity(self, object_linvel: NDArray, released: bool) -> float:
         """-|object velocity relative to the wrist| (m/s), once released."""
@@ -573,12 +588,6 @@ class LiftEnv(gym.Env, EzPickle):
 
     def close(self) -> None:
         self._close_renderer()
-
-
-_REWARD_KEYS = {
-    k: f"reward_{k}"
-    for k in ("keypoints", "pose", "contact", "object_velocity", "lift", "slide", "success")
-}
 
 
 def _quat(R: NDArray) -> NDArray[np.float64]:

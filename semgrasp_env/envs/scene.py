@@ -21,6 +21,7 @@ import numpy as np
 from semgrasp_env import objects
 from semgrasp_env.envs.hands import LiftHand
 from semgrasp_env.envs.physics import PhysicsConfig
+from semgrasp_env.errors import AssetError
 from semgrasp_env.scene import add_table
 
 __all__ = ["SENSOR_PREFIX", "LiftScene", "build_scene"]
@@ -54,12 +55,17 @@ class LiftScene:
     wrist_body: int
     keypoint_sites: np.ndarray
     link_of_geom: np.ndarray  # (ngeom,) index into the hand's link_bodies, or -1
+    # (ngeom, ngeom): for a contact between geoms i and j, the link of the hand geom when
+    # the other one is the object's, else -1 (one lookup per contact for the observation)
+    object_contact_link: np.ndarray
     is_object_geom: np.ndarray  # (ngeom,) bool
     ctrl_lo: np.ndarray  # (nu,) lower control bound (-inf where unlimited)
     ctrl_hi: np.ndarray
     goal_sites: np.ndarray  # the goal keypoint sites on the object body
     target_mocap: int  # the nominal wrist target (a mocap body the sensors read)
     sensors: slice  # this scene's observation sensors in sensordata (see SENSOR_PREFIX)
+    finger_qpos: slice  # qpos of the hand's finger joints (hand_qpos[6:], contiguous)
+    finger_qvel: slice  # their dofs (hand_qvel[6:])
     unstable_warnings: tuple[int, ...] = (
         int(mujoco.mjtWarning.mjWARN_BADQACC),
         int(mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -68,7 +74,9 @@ class LiftScene:
 
     def warning_count(self) -> int:
         """Number of instability warnings MuJoCo raised on this data so far."""
-        return sum(int(self.data.warning[w].number) for w in self.unstable_warnings)
+        n = self.data.warning.number  # a view of MjData's warning counters
+        a, b, c = self.unstable_warnings
+        return int(n[a] + n[b] + n[c])
 
 
 def build_scene(
@@ -153,11 +161,13 @@ def build_scene(
     limited = model.actuator_ctrllimited.astype(bool)
     ctrl_lo = np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf)
     ctrl_hi = np.where(limited, model.actuator_ctrlrange[:, 1], np.inf)
+    hand_qpos = np.array([model.jnt_qposadr[j] for j in hand_joints])
+    hand_qvel = np.array([model.jnt_dofadr[j] for j in hand_joints])
     return LiftScene(
         model=model,
         data=data,
-        hand_qpos=np.array([model.jnt_qposadr[j] for j in hand_joints]),
-        hand_qvel=np.array([model.jnt_dofadr[j] for j in hand_joints]),
+        hand_qpos=hand_qpos,
+        hand_qvel=hand_qvel,
         object_body=obj_body,
         object_qpos=int(model.jnt_qposadr[obj_joint]),
         object_qvel=int(model.jnt_dofadr[obj_joint]),
@@ -170,13 +180,34 @@ def build_scene(
         wrist_body=model.body(pre + hand.wrist_body).id,
         keypoint_sites=np.array([model.site(pre + s).id for s in hand.keypoint_sites]),
         link_of_geom=link_of_geom,
+        object_contact_link=_object_contact_links(link_of_geom, is_object_geom),
         is_object_geom=is_object_geom,
         ctrl_lo=ctrl_lo,
         ctrl_hi=ctrl_hi,
         goal_sites=goal_sites,
         target_mocap=int(model.body_mocapid[model.body("wrist_target").id]),
         sensors=sensors,
+        finger_qpos=_run(hand_qpos[6:]),
+        finger_qvel=_run(hand_qvel[6:]),
     )
+
+
+def _object_contact_links(link_of_geom: np.ndarray, is_object_geom: np.ndarray) -> np.ndarray:
+    """The (ngeom, ngeom) table of :attr:`LiftScene.object_contact_link`."""
+    n = len(link_of_geom)
+    table = np.full((n, n), -1, dtype=np.intp)
+    hand, obj = np.flatnonzero(link_of_geom >= 0), np.flatnonzero(is_object_geom)
+    table[np.ix_(hand, obj)] = link_of_geom[hand][:, None]
+    table[np.ix_(obj, hand)] = link_of_geom[hand][None, :]
+    return table
+
+
+def _run(addresses: np.ndarray) -> slice:
+    """The slice of consecutive addresses (the hand's 1-DoF joints are one subtree)."""
+    start = int(addresses[0])
+    if not np.array_equal(addresses, np.arange(start, start + len(addresses))):
+        raise AssetError(f"the hand's joint addresses are not consecutive: {addresses}")
+    return slice(start, start + len(addresses))
 
 
 def _add_observation_sensors(spec: mujoco.MjSpec, hand: LiftHand) -> None:
