@@ -240,3 +240,34 @@ def test_dgrasp_protocol_drops_the_table_and_holds_the_wrist():
     assert np.ptp(wrist_z[30:]) < 0.02  # the wrist does not lift in this protocol
     assert info["failure"] in (None, "dropped", "slid", "touched table", "unstable")
     env.close()
+
+
+def test_shadow_lift_hand_grip_settings():
+    """The lift scenes stiffen the Shadow finger servos (force limits kept) and give its
+    collision geoms torsional friction; None keeps the model's own values."""
+    from semgrasp_env.envs.hands import ShadowLiftHand
+    from semgrasp_env.shadow import constants as C
+    from semgrasp_env.shadow import hand_model
+
+    own = hand_model()
+    stiff = ShadowLiftHand().spec().compile()
+    fingers = [own.actuator(n).id for n in C.FINGER_ACTUATOR_NAMES]
+    np.testing.assert_array_equal(stiff.actuator_gainprm[fingers, 0], 5.0)
+    np.testing.assert_array_equal(stiff.actuator_biasprm[fingers, 1], -5.0)
+    np.testing.assert_array_equal(stiff.actuator_forcerange, own.actuator_forcerange)
+    colliding = (own.geom_contype > 0) | (own.geom_conaffinity > 0)
+    assert (stiff.geom_condim[colliding] == 4).all()
+    np.testing.assert_array_equal(stiff.geom_friction[colliding, 1], 0.01)
+    np.testing.assert_array_equal(stiff.geom_friction[:, 0], own.geom_friction[:, 0])
+
+    kept = ShadowLiftHand(finger_kp=None, condim=None, torsional_friction=None).spec().compile()
+    np.testing.assert_array_equal(kept.actuator_gainprm, own.actuator_gainprm)
+    np.testing.assert_array_equal(kept.geom_condim, own.geom_condim)
+    np.testing.assert_array_equal(kept.geom_friction, own.geom_friction)
+
+    env = gym.make("SemGrasp/ShadowLift-v0", grasps=str(GRASPS), finger_kp=2.0)
+    assert env.unwrapped.model.actuator_gainprm[6, 0] == 2.0
+    env.close()
+    for bad in ({"finger_kp": 0.0}, {"condim": 2}, {"torsional_friction": -1.0}):
+        with pytest.raises(SemGraspError):
+            ShadowLiftHand(**bad)

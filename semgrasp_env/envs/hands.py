@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semgrasp_env.envs.placement import transform_mano
+from semgrasp_env.errors import SemGraspError
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.mano.constants import JOINT_NAMES, KEYPOINT_SITES, NQ
 from semgrasp_env.mano.model import ManoHandConfig, hand_spec
@@ -145,11 +146,24 @@ class ShadowLiftHand(LiftHand):
     the penetration loss) and cached by the environment, unless precomputed ``fits``
     (:func:`retarget.load_fits`) give the grasp's id.
 
+    The lift scenes stiffen the model's finger position servos (gymnasium-robotics tunes
+    them for in-hand reorientation: kp 1 N m/rad) and give its collision geoms the
+    MANO-like hand's contact model (condim 4, torsional friction 0.01); the servos keep
+    the model's force limits (0.7-2.4 N m). Measured with the scripted controller on the
+    72 bundled default grasps: 44 % held with the model's own settings, 72 % with kp 5,
+    78 % adding the contact model (``benchmarks/validity.py``).
+
     Args:
         fits: Precomputed fits by grasp id (optional).
         wrist_scale_m: Residual wrist translation of a unit action (m).
         wrist_rot_scale: Residual wrist rotation of a unit action (rad).
         finger_scale: Residual finger target of a unit action (rad).
+        finger_kp: Position gain of the finger actuators (N m/rad); None keeps the
+            model's.
+        condim: Contact dimensionality of the hand's collision geoms (3: sliding friction
+            only; 4 adds torsional friction); None keeps the model's (3 and 4 mixed).
+        torsional_friction: Torsional friction of the hand's collision geoms (m); None keeps
+            the model's (0.005).
     """
 
     name = "shadow"
@@ -172,7 +186,19 @@ class ShadowLiftHand(LiftHand):
         wrist_scale_m: float = 0.02,
         wrist_rot_scale: float = 0.1,
         finger_scale: float = 0.25,
+        finger_kp: float | None = 5.0,
+        condim: int | None = 4,
+        torsional_friction: float | None = 0.01,
     ) -> None:
+        if finger_kp is not None and not finger_kp > 0:
+            raise SemGraspError(f"finger_kp must be > 0 N m/rad, got {finger_kp!r}")
+        if condim not in (None, 1, 3, 4, 6):
+            raise SemGraspError(f"condim must be 1, 3, 4 or 6, got {condim!r}")
+        if torsional_friction is not None and not torsional_friction >= 0:
+            raise SemGraspError(f"torsional_friction must be >= 0, got {torsional_friction!r}")
+        self.finger_kp = finger_kp
+        self.condim = condim
+        self.torsional_friction = torsional_friction
         self.fits = dict(fits or {})
         self._scale = np.concatenate(
             [np.full(3, wrist_scale_m), np.full(3, wrist_rot_scale),
@@ -186,7 +212,20 @@ class ShadowLiftHand(LiftHand):
     def spec(self) -> mujoco.MjSpec:
         from semgrasp_env.shadow import hand_spec as shadow_spec
 
-        return shadow_spec()
+        spec = shadow_spec()
+        if self.finger_kp is not None:
+            for name in shadow_c.FINGER_ACTUATOR_NAMES:
+                act = spec.actuator(name)
+                act.gainprm[0] = self.finger_kp
+                act.biasprm[1] = -self.finger_kp
+        for geom in spec.geoms:
+            if geom.contype == 0 and geom.conaffinity == 0:
+                continue  # visual
+            if self.condim is not None:
+                geom.condim = self.condim
+            if self.torsional_friction is not None:
+                geom.friction[1] = self.torsional_friction
+        return spec
 
     def _limits(self) -> tuple[NDArray, NDArray]:
         if self._lo is None:

@@ -22,13 +22,33 @@ class ShadowLiftEnv(LiftEnv):
         grasps: As for :class:`~semgrasp_env.envs.lift_env.LiftEnv`.
         fits: Path of a fits file (:func:`retarget.load_fits`) whose ids match the grasps';
             grasps without a fit are retargeted on the fly.
+        finger_kp: Position gain of the finger actuators (N m/rad); None keeps the Shadow
+            model's 1 (see :class:`~semgrasp_env.envs.hands.ShadowLiftHand`).
+        condim: Contact dimensionality of the hand's collision geoms; None keeps the model's.
+        torsional_friction: Torsional friction of the hand's collision geoms (m); None keeps
+            the model's.
         **kwargs: The other arguments of :class:`~semgrasp_env.envs.lift_env.LiftEnv`.
     """
 
-    def __init__(self, grasps=None, *, fits: str | os.PathLike | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        grasps=None,
+        *,
+        fits: str | os.PathLike | None = None,
+        finger_kp: float | None = 5.0,
+        condim: int | None = 4,
+        torsional_friction: float | None = 0.01,
+        **kwargs,
+    ) -> None:
         self._fits_path = fits
+        self._grip = {
+            "finger_kp": finger_kp,
+            "condim": condim,
+            "torsional_friction": torsional_friction,
+        }
         super().__init__(grasps, **kwargs)
         self._ezpickle_kwargs["fits"] = fits
+        self._ezpickle_kwargs.update(self._grip)
 
     def _make_hand(self) -> LiftHand:
         fits = {}
@@ -36,4 +56,4 @@ class ShadowLiftEnv(LiftEnv):
             import retarget
 
             fits = {f.id: f for f in retarget.load_fits(self._fits_path)}
-        return ShadowLiftHand(fits)
+        return ShadowLiftHand(fits, **self._grip)
