@@ -36,6 +36,7 @@ SETTINGS = {
     "elliptic, impratio 3": {"physics": {"impratio": 3.0}},
     "elliptic, impratio 5": {"physics": {"impratio": 5.0}},
     "20 iterations": {"physics": {"iterations": 20, "ls_iterations": 10}},
+    "dense Jacobian": {"physics": {"jacobian": "dense"}},
     "dt 4 ms, frame_skip 5": {"physics": {"timestep": 0.004, "frame_skip": 5}},
     "frame_skip 20": {"physics": {"frame_skip": 20}},
     "object friction 1.2": {"env": {"friction": 1.2}},
@@ -43,6 +44,13 @@ SETTINGS = {
     "condim 6": {"hand": {"condim": 6}},
     "finger kp 1": {"hand": {"finger_kp": 1.0}},
     "finger kp 4": {"hand": {"finger_kp": 4.0, "finger_force": 3.0}},
+    "Shadow servos kp 1": {"shadow": {"finger_kp": None}},
+    "Shadow servos kp 3": {"shadow": {"finger_kp": 3.0}},
+    "Shadow servos kp 10": {"shadow": {"finger_kp": 10.0}},
+    "Shadow model contacts": {"shadow": {"condim": None, "torsional_friction": None}},
+    "Shadow as modelled": {
+        "shadow": {"finger_kp": None, "condim": None, "torsional_friction": None}
+    },
     "squeeze 0.1": {"squeeze": 0.1},
     "squeeze 0.6": {"squeeze": 0.6},
 }
@@ -64,7 +72,8 @@ def run(hand: str, grasps, setting: dict) -> dict:
         config = dataclasses.replace(ManoHandConfig(), **setting.get("hand", {}))
         env = MANOLiftEnv(grasps, physics=physics, hand_config=config, **setting.get("env", {}))
     else:
-        env = ShadowLiftEnv(grasps, physics=physics, **setting.get("env", {}))
+        grip = setting.get("shadow", {})
+        env = ShadowLiftEnv(grasps, physics=physics, **grip, **setting.get("env", {}))
     controller = ScriptedGrasp(env, squeeze=setting.get("squeeze", 0.3))
     results, steps, t = [], 0, 0.0
     for i in range(len(grasps)):
@@ -107,8 +116,10 @@ def main() -> None:
     for name, setting in SETTINGS.items():
         if args.only and name not in args.only:
             continue
-        if args.hand == "shadow" and "hand" in setting:
-            continue
+        if ("hand" in setting and args.hand == "shadow") or (
+            "shadow" in setting and args.hand == "mano"
+        ):
+            continue  # a hand parameter of the other hand
         r = run(args.hand, grasps, setting)
         print(
             f"{name:<24} {100 * r['success']:7.1f}% {r['slide_median_cm']:13.2f} "

@@ -14,6 +14,7 @@ from gymnasium.utils.env_checker import check_env
 import semgrasp_env  # noqa: F401  (registers the ids)
 from semgrasp_env import load_grasps
 from semgrasp_env.controllers import ScriptedGrasp
+from semgrasp_env.envs.physics import PhysicsConfig
 from semgrasp_env.errors import SemGraspError
 
 GRASPS = REPO / "tests" / "data" / "can_power.json"
@@ -160,6 +161,19 @@ def test_bad_arguments_are_named():
         gym.make("SemGrasp/MANOLift-v0", grasps=grasps, render_mode="video")
     with pytest.raises(SemGraspError, match="at least one"):
         gym.make("SemGrasp/MANOLift-v0", grasps=[])
+    for bad in ({"cone": "round"}, {"jacobian": "full"}, {"frame_skip": 0}, {"timestep": 0.1}):
+        with pytest.raises(SemGraspError, match=next(iter(bad))):
+            PhysicsConfig(**bad)
+
+
+def test_physics_config_reaches_the_compiled_model(env):
+    opt = env.unwrapped.model.opt
+    assert opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE
+    assert opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and opt.impratio == 10.0
+    assert opt.timestep == 0.002 and opt.iterations == 50
+    dense = gym.make(env.spec.id, grasps=str(GRASPS), physics=PhysicsConfig(jacobian="dense"))
+    assert dense.unwrapped.model.opt.jacobian == mujoco.mjtJacobian.mjJAC_DENSE
+    dense.close()
 
 
 def test_placement_turns_the_palm_down_with_1_mm_clearance():
