@@ -6,7 +6,8 @@
    alternating passes counts. Prints physics steps/s of both and their ratio (target
    >= 0.9): the cost of the environment's observation, reward and bookkeeping.
 2. ShadowLift against gymnasium-robotics' HandManipulateBlock-v1, physics steps/s side by
-   side. HandManipulateBlock crashes at reset with MuJoCo >= 3.17, so it runs in a separate
+   side (the peer: ``--peer-steps`` random actions, fastest of ``--repeats`` passes).
+   HandManipulateBlock crashes at reset with MuJoCo >= 3.17, so it runs in a separate
    venv with mujoco==3.2.7 (``--peer-python``; create it with
    ``python3 -m venv /work/peer-venv && /work/peer-venv/bin/pip install mujoco==3.2.7
    gymnasium-robotics``). Skipped with a note when that interpreter is missing.
@@ -37,18 +38,20 @@ import gymnasium as gym, gymnasium_robotics, mujoco, numpy as np
 gym.register_envs(gymnasium_robotics)
 env = gym.make("HandManipulateBlock-v1")
 u = env.unwrapped
-env.reset(seed=0)
-rng = np.random.default_rng(0)
-n, t = 0, 0.0
-for _ in range(int(sys.argv[1])):
-    a = rng.uniform(-1, 1, env.action_space.shape)
-    t0 = time.perf_counter()
-    _, _, term, trunc, _ = env.step(a)
-    t += time.perf_counter() - t0
-    n += 1
-    if term or trunc:
-        env.reset()
-print(json.dumps({"steps": n, "seconds": t, "substeps": u.n_substeps,
+n_steps, repeats = int(sys.argv[1]), int(sys.argv[2])
+actions = np.random.default_rng(0).uniform(-1, 1, (n_steps, *env.action_space.shape))
+best = np.inf
+for _ in range(repeats):  # the same episode each time; the fastest pass counts
+    env.reset(seed=0)
+    t = 0.0
+    for a in actions:
+        t0 = time.perf_counter()
+        _, _, term, trunc, _ = env.step(a)
+        t += time.perf_counter() - t0
+        if term or trunc:
+            env.reset()
+    best = min(best, t)
+print(json.dumps({"steps": n_steps, "seconds": best, "substeps": u.n_substeps,
                   "timestep": u.model.opt.timestep, "mujoco": mujoco.__version__}))
 """
 
@@ -122,7 +125,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=24)
     parser.add_argument("--repeats", type=int, default=3, help="timed passes per episode")
     parser.add_argument("--peer-python", default="/work/peer-venv/bin/python")
-    parser.add_argument("--peer-steps", type=int, default=2000)
+    parser.add_argument("--peer-steps", type=int, default=1000)
     args = parser.parse_args()
     print(f"grasps: {grasp_file()}")
     print(
@@ -142,7 +145,10 @@ def main() -> None:
         print(f"\nHandManipulateBlock-v1: skipped ({peer} missing; see this script's docstring)")
         return
     out = subprocess.run(
-        [str(peer), "-c", PEER, str(args.peer_steps)], capture_output=True, text=True, check=False
+        [str(peer), "-c", PEER, str(args.peer_steps), str(args.repeats)],
+        capture_output=True,
+        text=True,
+        check=False,
     )
     if out.returncode != 0:
         print(f"\nHandManipulateBlock-v1 failed:\n{out.stderr[-2000:]}")

@@ -285,3 +285,17 @@ def test_shadow_lift_hand_grip_settings():
     for bad in ({"finger_kp": 0.0}, {"condim": 2}, {"torsional_friction": -1.0}):
         with pytest.raises(SemGraspError):
             ShadowLiftHand(**bad)
+
+
+def test_actions_are_clipped_to_one_then_to_the_control_range(env):
+    """ctrl = clip(scripted target + clip(action, -1, 1) * scale, ctrl range)."""
+    u = env.unwrapped
+    n = env.action_space.shape[0]
+    rng = np.random.default_rng(0)
+    for action in (np.full(n, 5.0), np.full(n, -5.0), rng.uniform(-3, 3, n)):
+        env.reset(seed=0)
+        target = u._ctrl_targets[1]
+        env.step(action.astype(np.float32))
+        lo, hi = u._scene.ctrl_lo, u._scene.ctrl_hi
+        scaled = np.clip(action.astype(np.float32), -1.0, 1.0) * u._scale
+        np.testing.assert_array_equal(u.data.ctrl, np.clip(target + scaled, lo, hi))

@@ -345,6 +345,7 @@ class LiftEnv(gym.Env, EzPickle):
         # Views into the data read every step (slices of MjData's arrays, never copies).
         self._q, self._qd = d.qpos[scene.finger_qpos], d.qvel[scene.finger_qvel]
         self._sd = d.sensordata[scene.sensors]
+        self._warning_numbers = d.warning.number
         self._released = False
         self._rel_traj: list[NDArray] = []
         self._z_traj: list[float] = []
@@ -381,6 +382,11 @@ class LiftEnv(gym.Env, EzPickle):
         self._targets = q
         self._mocap_targets = self._wrist_pos_ref + q[:, :3] - self._ref.qpos[:3]
         self._ctrl_targets = self.hand.ctrl(q)
+        # Bounds of target + action * scale: clip(target -/+ scale, ctrl range). Clipping
+        # to them equals clipping the action to [-1, 1] and then to the control range.
+        lo, hi = self._scene.ctrl_lo, self._scene.ctrl_hi
+        self._ctrl_lo = np.clip(self._ctrl_targets - self._scale, lo, hi)
+        self._ctrl_hi = np.clip(self._ctrl_targets + self._scale, lo, hi)
 
     def step(self, action):
         scene, m, d = self._scene, self._scene.model, self._scene.data
@@ -394,17 +400,16 @@ class LiftEnv(gym.Env, EzPickle):
             d.mocap_pos[scene.table_mocap, 2] = -self.protocol.table_drop_m * s.lift
         self._target = self._targets[k]
         d.mocap_pos[scene.target_mocap] = self._mocap_targets[k]
-        # clip(action, -1, 1) * scale + scripted target, then clipped to the control range
-        # (ufuncs with out=: np.clip's wrapper costs microseconds per call).
-        ctrl = np.array(action, dtype=np.float64)
-        np.minimum(np.maximum(ctrl, -1.0, out=ctrl), 1.0, out=ctrl)
-        np.multiply(ctrl, self._scale, out=ctrl)
-        np.add(ctrl, self._ctrl_targets[k], out=ctrl)
-        np.minimum(np.maximum(ctrl, scene.ctrl_lo, out=ctrl), scene.ctrl_hi, out=d.ctrl)
+        # ctrl = clip(target + clip(action, -1, 1) * scale, ctrl range), as one clip of
+        # target + action * scale to per-step bounds (see _plan_targets); the same numbers.
+        ctrl = np.multiply(action, self._scale)
+        ctrl += self._ctrl_targets[k]
+        np.minimum(np.maximum(ctrl, self._ctrl_lo[k], out=ctrl), self._ctrl_hi[k], out=d.ctrl)
         mujoco.mj_step(m, d, nstep=self.frame_skip)
         # MuJoCo resets the data when it meets a bad (NaN, inf or huge) qpos/qvel/qacc and
         # counts a warning, so a warning is the one sign of instability to look for.
-        unstable = scene.warning_count() > self._warnings0
+        w, (a, b, c) = self._warning_numbers, scene.unstable_warnings
+        unstable = bool(w[a] + w[b] + w[c] > self._warnings0)
 
         if unstable:
             obs, self._kp_dist = np.zeros(self._obs_size), 0.0
@@ -471,16 +476,6 @@ class LiftEnv(gym.Env, EzPickle):
             )
         )
 
-    def _contacts(self) -> NDArray[np.float64]:
-        d, scene = self._scene.data, self._scene
-        flags = np.zeros(self._n_links)
-        n = d.ncon
-        if n:
-            g = d.contact.geom[:n]  # (n, 2)
-            link = scene.object_contact_link[g[:, 0], g[:, 1]]
-            flags[link[link >= 0]] = 1.0
-        return flags
-
     def _observation(self, s: Schedule) -> NDArray[np.float64]:
         # Filled slice by slice in place (see semgrasp_env.envs.observation for the layout);
         # sd follows semgrasp_env.envs.scene.SENSOR_PREFIX.
@@ -492,10 +487,11 @@ class LiftEnv(gym.Env, EzPickle):
         kp_error = obs[L.keypoint_error]
         np.subtract(sd[k3 : 2 * k3], sd[:k3], out=kp_error)
         e = kp_error.reshape(-1, 3)
-        self._kp_dist = float(np.sqrt(np.einsum("ij,ij->i", e, e)).sum()) / (k3 // 3)
+        self._kp_dist = float(np.sqrt(np.square(e).sum(axis=1)).sum()) / (k3 // 3)
         obs[L.object_to_target] = sd[2 * k3 : 2 * k3 + 18]  # object pose, velocity; target
         mujoco.mju_quat2Vel(obs[L.wrist_rot_error], sd[2 * k3 + 18 : 2 * k3 + 22], 1.0)
-        obs[L.contacts] = self._contacts()
+        # 1 where a link touches the object: its contact sensor counts the contacts.
+        np.minimum(sd[2 * k3 + 22 : 2 * k3 + 22 + self._n_links], 1.0, out=obs[L.contacts])
         obs[L.phase] = self._phase_rows[s.phase]
         obs[L.phase_progress] = s.progress
         obs[L.time] = min(self._step_count * self.dt / self._duration, 1.0)

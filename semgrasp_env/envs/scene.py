@@ -31,7 +31,8 @@ __all__ = ["SENSOR_PREFIX", "LiftScene", "build_scene"]
 #: and expressed in it (K keypoints): hand keypoint sites (3K), goal keypoint sites carried
 #: by the object (3K), object origin (3), object x and y axes (3 + 3), object linear and
 #: angular velocity relative to the wrist (3 + 3), wrist target position (3) and
-#: orientation (quaternion, 4). MuJoCo computes them in C at every step.
+#: orientation (quaternion, 4); then, per contact link of the hand (L), the number of its
+#: contacts with the object. MuJoCo computes them in C at every step.
 SENSOR_PREFIX = "obs/"
 
 
@@ -55,9 +56,6 @@ class LiftScene:
     wrist_body: int
     keypoint_sites: np.ndarray
     link_of_geom: np.ndarray  # (ngeom,) index into the hand's link_bodies, or -1
-    # (ngeom, ngeom): for a contact between geoms i and j, the link of the hand geom when
-    # the other one is the object's, else -1 (one lookup per contact for the observation)
-    object_contact_link: np.ndarray
     is_object_geom: np.ndarray  # (ngeom,) bool
     ctrl_lo: np.ndarray  # (nu,) lower control bound (-inf where unlimited)
     ctrl_hi: np.ndarray
@@ -156,7 +154,8 @@ def build_scene(
     goal_sites = np.array([model.site(f"goal_{k}").id for k in range(len(hand.keypoint_sites))])
     # Moved at every reset: MuJoCo must not take them for copies of the body frame.
     model.site_sameframe[goal_sites] = 0
-    first, last = model.sensor(SENSOR_PREFIX + "kp_0"), model.sensor(SENSOR_PREFIX + "target_quat")
+    first = model.sensor(SENSOR_PREFIX + "kp_0")
+    last = model.sensor(f"{SENSOR_PREFIX}contact_{len(hand.link_bodies) - 1}")
     sensors = slice(int(first.adr[0]), int(last.adr[0] + last.dim[0]))
     limited = model.actuator_ctrllimited.astype(bool)
     ctrl_lo = np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf)
@@ -180,7 +179,6 @@ def build_scene(
         wrist_body=model.body(pre + hand.wrist_body).id,
         keypoint_sites=np.array([model.site(pre + s).id for s in hand.keypoint_sites]),
         link_of_geom=link_of_geom,
-        object_contact_link=_object_contact_links(link_of_geom, is_object_geom),
         is_object_geom=is_object_geom,
         ctrl_lo=ctrl_lo,
         ctrl_hi=ctrl_hi,
@@ -192,16 +190,6 @@ def build_scene(
     )
 
 
-def _object_contact_links(link_of_geom: np.ndarray, is_object_geom: np.ndarray) -> np.ndarray:
-    """The (ngeom, ngeom) table of :attr:`LiftScene.object_contact_link`."""
-    n = len(link_of_geom)
-    table = np.full((n, n), -1, dtype=np.intp)
-    hand, obj = np.flatnonzero(link_of_geom >= 0), np.flatnonzero(is_object_geom)
-    table[np.ix_(hand, obj)] = link_of_geom[hand][:, None]
-    table[np.ix_(obj, hand)] = link_of_geom[hand][None, :]
-    return table
-
-
 def _run(addresses: np.ndarray) -> slice:
     """The slice of consecutive addresses (the hand's 1-DoF joints are one subtree)."""
     start = int(addresses[0])
@@ -211,7 +199,8 @@ def _run(addresses: np.ndarray) -> slice:
 
 
 def _add_observation_sensors(spec: mujoco.MjSpec, hand: LiftHand) -> None:
-    """Frame sensors, all relative to (and expressed in) the wrist frame; see SENSOR_DOC."""
+    """Frame sensors relative to (and expressed in) the wrist frame, then one contact sensor
+    per hand link against the object; see SENSOR_PREFIX."""
     S, Obj = mujoco.mjtSensor, mujoco.mjtObj
     wrist = hand.prefix + hand.wrist_body
 
@@ -230,3 +219,14 @@ def _add_observation_sensors(spec: mujoco.MjSpec, hand: LiftHand) -> None:
     add("object_angvel", S.mjSENS_FRAMEANGVEL, Obj.mjOBJ_XBODY, "object")
     add("target_pos", S.mjSENS_FRAMEPOS, Obj.mjOBJ_XBODY, "wrist_target")
     add("target_quat", S.mjSENS_FRAMEQUAT, Obj.mjOBJ_XBODY, "wrist_target")
+    found = 1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND)
+    for i, body in enumerate(hand.link_bodies):
+        spec.add_sensor(
+            name=f"{SENSOR_PREFIX}contact_{i}",
+            type=S.mjSENS_CONTACT,
+            objtype=Obj.mjOBJ_BODY,
+            objname=hand.prefix + body,
+            reftype=Obj.mjOBJ_BODY,
+            refname="object",
+            intprm=[found, 0, 1],  # data "found" (number of matching contacts), no reduce, 1
+        )
