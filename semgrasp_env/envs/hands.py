@@ -151,7 +151,7 @@ class ShadowLiftHand(LiftHand):
     MANO-like hand's contact model (condim 4, torsional friction 0.01); the servos keep
     the model's force limits (0.7-2.4 N m). Measured with the scripted controller on the
     72 bundled default grasps: 44 % held with the model's own settings, 72 % with kp 5,
-    78 % adding the contact model (``benchmarks/validity.py``).
+    78 % adding the contact model (``benchmarks/physics_settings.py --hand shadow``).
 
     Args:
         fits: Precomputed fits by grasp id (optional).
