@@ -5,9 +5,10 @@ Prints, per configuration (workers, physical metrics on/off):
 - grasps/s end to end (``score_grasps`` from call to return: worker start, episodes,
   metrics, summary and plots; no pictures), and the mean environment steps an episode
   took (failed lifts end early, so this is below the protocol's full length);
-- the physics limit: the raw ``mujoco.mj_step`` rate on the same compiled lift scene
-  (a mid-grasp state, contacts active) divided by the physics steps of one full episode
-  (protocol steps x frame_skip), times the workers; and the ratio of the two.
+- the physics limit: the raw ``mujoco.mj_step`` rate over real episodes (one scripted
+  episode per object, its controls replayed with bare ``mj_step`` on the same scene)
+  divided by the mean physics steps of those episodes, times the workers; and the ratio
+  of the two.
 
 Target (issue 8): >= 10 grasps/s on 2 cores with the scripted policy.
 
@@ -56,32 +57,44 @@ def _grasps(path: str | None, n: int):
     return grasps, source
 
 
-def physics_limit(grasps, hand: str = "mano") -> tuple[float, int, int]:
-    """(raw mj_step rate per second, physics steps and env steps of a full episode) on the
-    first grasp's scene, from a state the scripted controller reaches half-way through its
-    close (hand on the object, contacts active)."""
+def physics_limit(grasps, hand: str = "mano") -> tuple[float, float, int]:
+    """The raw ``mj_step`` rate over real episodes: one scripted episode per object of
+    ``grasps`` (its first grasp), whose controls are replayed with bare ``mj_step`` on the
+    same scene from the same reset (fastest of 3 passes). Returns (physics steps per
+    second, mean physics steps per episode, physics steps of a full episode)."""
     from semgrasp_env.controllers import ScriptedGrasp
     from semgrasp_env.scoring.envs import make_env
 
-    env = make_env(hand, grasps[:1])
+    env = make_env(hand, grasps)
     base = env.unwrapped
     controller = ScriptedGrasp(env)
-    obs, _ = env.reset(seed=0, options={"grasp_index": 0})
-    for _ in range(round(0.75 / base.dt)):  # approach 0.5 s + half the close
-        obs, *_ = env.step(controller(obs))
-    m, d = base.model, base.data
-    snapshot = mujoco.MjData(m)
-    mujoco.mj_copyData(snapshot, m, d)
-    n = 3000
-    best = 0.0
-    for _ in range(3):
-        mujoco.mj_copyData(d, m, snapshot)
-        t = time.perf_counter()
-        mujoco.mj_step(m, d, nstep=n)
-        best = max(best, n / (time.perf_counter() - t))
-    steps = base.max_steps * base.frame_skip
+    first: dict[str, int] = {}
+    for i, g in enumerate(grasps):
+        first.setdefault(g.object, i)
+    steps, seconds = 0, 0.0
+    for i in first.values():
+        options = {"grasp_index": i}
+        obs, _ = env.reset(seed=0, options=options)
+        controls, done = [], False
+        while not done:
+            obs, _, terminated, truncated, _ = env.step(controller(obs))
+            controls.append((base.data.ctrl.copy(), base.data.eq_active.copy()))
+            done = terminated or truncated
+        best = np.inf
+        for _ in range(3):
+            env.reset(seed=0, options=options)
+            m, d = base.model, base.data
+            t = time.perf_counter()
+            for ctrl, eq in controls:
+                d.eq_active[:] = eq
+                d.ctrl[:] = ctrl
+                mujoco.mj_step(m, d, nstep=base.frame_skip)
+            best = min(best, time.perf_counter() - t)
+        steps += len(controls) * base.frame_skip
+        seconds += best
+    full = base.max_steps * base.frame_skip
     env.close()
-    return best, steps, base.max_steps
+    return steps / seconds, steps / len(first), full
 
 
 def main() -> None:
@@ -98,8 +111,9 @@ def main() -> None:
     per_core = rate / steps
     print(f"grasps: {len(grasps)} from {source}; hand {args.hand}, scripted policy")
     print(
-        f"raw mj_step: {rate:,.0f} steps/s on one core; a full episode is {steps} physics "
-        f"steps -> physics limit {per_core:.1f} grasps/s per core"
+        f"raw mj_step over one episode per object: {rate:,.0f} steps/s on one core; "
+        f"episodes took {steps:.0f} of {steps_full} physics steps (failures end early) "
+        f"-> physics limit {per_core:.1f} grasps/s per core"
     )
     print()
     print(
@@ -120,14 +134,12 @@ def main() -> None:
                 f"{workers:>7} {'on' if metrics else 'off':>7} {gps:>9.1f} {marginal:>9.1f} "
                 f"{limit:>7.1f} {marginal / limit:>6.2f} {fixed:>7.1f} {held:>5.0f}%"
             )
-    steps = _episode_steps(grasps[: min(len(grasps), 12)], args.hand)
     print()
     print(
         f"grasps/s: end to end (call to return); marginal: the rate once running, from a "
         f"run of {len(grasps)} minus one of 2 per worker; fixed: what is left (worker "
         "start, summary, plots); ratio = marginal / limit."
     )
-    print(f"Episodes took {steps:.0f} of {steps_full} env steps on average (failures end early).")
     print()
     load = os.getloadavg()[0]
     cpus = os.cpu_count()
@@ -146,19 +158,6 @@ def _timed(grasps, workers: int, metrics: bool, hand: str):
         rows = [json.loads(x) for x in (Path(out) / "results.jsonl").open()]
     assert len(rows) == len(grasps)
     return wall, s
-
-
-def _episode_steps(grasps, hand: str) -> float:
-    """Mean environment steps per episode of the scripted controller on ``grasps``."""
-    from semgrasp_env.controllers import ScriptedGrasp
-    from semgrasp_env.scoring.envs import make_env
-    from semgrasp_env.scoring.episode import run_episode
-
-    env = make_env(hand, grasps)
-    controller = ScriptedGrasp(env)
-    steps = [run_episode(env, controller, i, 0).steps for i in range(len(grasps))]
-    env.close()
-    return float(np.mean(steps))
 
 
 if __name__ == "__main__":
