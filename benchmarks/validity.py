@@ -10,8 +10,9 @@ scripted policy (or ``--policy``):
   opened together ("both");
 
 and prints the success rate of each set (targets, issue 8: originals >= 80 %, broken
-copies <= 10 %, for both hands) and the ROC AUC of the largest slide between the originals
-and each broken set (1.0: every original slid less than every broken copy).
+copies <= 10 %, for both hands), the ROC AUC of the largest slide between the originals
+and each broken set (1.0: every original slid less than every broken copy), and the
+success of the random offsets by direction (away from the object, sideways, into it).
 
     .venv/bin/python benchmarks/validity.py
     .venv/bin/python benchmarks/validity.py --hand mano --workers 2 --out /tmp/validity
@@ -30,11 +31,17 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 
 #: Perturbations: name -> keyword arguments of ``perturb``.
+OFFSET_M = 0.03
 PERTURBATIONS = {
-    "offset": {"translation_m": 0.03, "rotation_rad": 0.0, "finger_open": 0.0},
-    "back": {"translation_m": 0.03, "rotation_rad": 0.0, "finger_open": 0.0, "direction": "back"},
+    "offset": {"translation_m": OFFSET_M, "rotation_rad": 0.0, "finger_open": 0.0},
+    "back": {
+        "translation_m": OFFSET_M,
+        "rotation_rad": 0.0,
+        "finger_open": 0.0,
+        "direction": "back",
+    },
     "open": {"translation_m": 0.0, "rotation_rad": 0.0, "finger_open": 1.0},
-    "both": {"translation_m": 0.03, "rotation_rad": 0.0, "finger_open": 1.0},
+    "both": {"translation_m": OFFSET_M, "rotation_rad": 0.0, "finger_open": 1.0},
 }
 
 
@@ -61,6 +68,7 @@ def main() -> int:
     from semgrasp_env import score_grasps
     from semgrasp_env.errors import ConfigError
     from semgrasp_env.grasp_io import load_grasps
+    from semgrasp_env.mano.kinematics import palm_normal
     from semgrasp_env.scoring.envs import resolve_hands
 
     if not Path(args.grasps).exists():
@@ -92,7 +100,13 @@ def main() -> int:
         f"{'hand':<7} {'set':<9} {'n':>4} {'success':>8} {'95 % CI':>15} {'AUC(slide)':>10} "
         f"{'target':>8}"
     )
+    # Share of each random offset along the palm normal (+1: straight into the object).
+    toward = {
+        b.id: float((b.transl - a.transl) @ palm_normal(a.keypoints())) / OFFSET_M
+        for a, b in zip(grasps, sets["offset"], strict=True)
+    }
     ok = True
+    by_direction = {}
     for hand in hands:
         slides = {}
         for name, group in sets.items():
@@ -110,6 +124,8 @@ def main() -> int:
             )
             rows = [json.loads(x) for x in (out / "results.jsonl").open()]
             slides[name] = [r["max_slide_m"] for r in rows if r["status"] == "scored"]
+            if name == "offset":
+                by_direction[hand] = [(toward[r["id"]], r["success"]) for r in rows]
             rate = s["success_rate"] or 0.0
             target = rate >= 0.8 if name == "original" else rate <= 0.1
             ok &= target
@@ -122,6 +138,16 @@ def main() -> int:
             )
     print()
     print("targets: originals >= 80 %, broken copies <= 10 % (each hand)")
+    print()
+    print("random 3 cm offsets by direction (c = offset along the palm normal / 3 cm):")
+    bins = (("away, c < -0.5", -2.0, -0.5), ("sideways", -0.5, 0.5), ("into, c > 0.5", 0.5, 2.0))
+    for hand, pairs in by_direction.items():
+        cells = []
+        for label, lo, hi in bins:
+            held = [success for c, success in pairs if lo <= c < hi]
+            rate = f"{100 * np.mean(held):.0f} %" if held else "-"
+            cells.append(f"{label}: {rate} of {len(held)}")
+        print(f"  {hand:<7} " + "; ".join(cells))
     return 0 if ok else 1
 
 
