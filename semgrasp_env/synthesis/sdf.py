@@ -314,14 +314,8 @@ class MeshSDF:
         i0 = i0.long()
         sy, sz = self.shape[1] * self.shape[2], self.shape[2]
         base = i0[:, 0] * sy + i0[:, 1] * sz + i0[:, 2]
-        val = torch.zeros(len(p), dtype=dtype)
-        for dx in (0, 1):
-            wx = t[:, 0] if dx else 1 - t[:, 0]
-            for dy in (0, 1):
-                wy = t[:, 1] if dy else 1 - t[:, 1]
-                for dz in (0, 1):
-                    wz = t[:, 2] if dz else 1 - t[:, 2]
-                    val = val + wx * wy * wz * g[base + dx * sy + dy * sz + dz]
+        # Flat indexing into the flattened grid keeps the lookup differentiable in t.
+        val = _weighted_corners(t, lambda dx, dy, dz: g[base + dx * sy + dy * sz + dz])
         return (val + outside).reshape(shape)
 
 
@@ -338,14 +332,22 @@ def _surface_of(mesh: trimesh.Trimesh) -> _Surface:
 
 def _trilinear(grid: NDArray, i0: NDArray, t: NDArray) -> NDArray[np.float64]:
     """Trilinear interpolation in ``grid`` at cells ``i0`` (N, 3) with fractions ``t`` (N, 3)."""
-    val = np.zeros(len(t))
+    return _weighted_corners(
+        t, lambda dx, dy, dz: grid[i0[:, 0] + dx, i0[:, 1] + dy, i0[:, 2] + dz]
+    )
+
+
+def _weighted_corners(t, corner):
+    """Sum of the 8 cell corners' values ``corner(dx, dy, dz)`` (N,) with trilinear weights
+    from the fractions ``t`` (N, 3); numpy arrays or torch tensors alike."""
+    val = 0.0
     for dx in (0, 1):
         wx = t[:, 0] if dx else 1 - t[:, 0]
         for dy in (0, 1):
             wy = t[:, 1] if dy else 1 - t[:, 1]
             for dz in (0, 1):
                 wz = t[:, 2] if dz else 1 - t[:, 2]
-                val += wx * wy * wz * grid[i0[:, 0] + dx, i0[:, 1] + dy, i0[:, 2] + dz]
+                val = val + wx * wy * wz * corner(dx, dy, dz)
     return val
 
 
