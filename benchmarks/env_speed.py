@@ -63,6 +63,34 @@ def grasp_file() -> Path:
     return Path(__file__).resolve().parents[1] / "tests" / "data" / "can_power.json"
 
 
+def record_episode(env, controller, seed: int, options: dict) -> tuple[list, list]:
+    """Play one episode with ``controller``; return its actions and, per step, the
+    (ctrl, eq_active) the env set, for :func:`replay_seconds`."""
+    u = env.unwrapped
+    obs, _ = env.reset(seed=seed, options=options)
+    actions, controls = [], []
+    done = False
+    while not done:
+        actions.append(controller(obs))
+        obs, _, terminated, truncated, _ = env.step(actions[-1])
+        controls.append((u.data.ctrl.copy(), u.data.eq_active.copy()))
+        done = terminated or truncated
+    return actions, controls
+
+
+def replay_seconds(env, controls, seed: int, options: dict) -> float:
+    """Seconds of one bare ``mj_step`` replay of recorded controls from the same reset."""
+    u = env.unwrapped
+    env.reset(seed=seed, options=options)
+    m, d = u.model, u.data
+    t0 = time.perf_counter()
+    for ctrl, eq in controls:
+        d.eq_active[:] = eq
+        d.ctrl[:] = ctrl
+        mujoco.mj_step(m, d, nstep=u.frame_skip)
+    return time.perf_counter() - t0
+
+
 def measure(env_id: str, episodes: int, repeats: int) -> dict:
     """Each episode is played once with the scripted controller to record its actions, then
     ``repeats`` times through ``env.step`` and ``repeats`` times as a bare mj_step replay
@@ -76,15 +104,7 @@ def measure(env_id: str, episodes: int, repeats: int) -> dict:
     steps = 0
     for ep in range(episodes):
         options = {"grasp_index": ep % n_grasps}
-        obs, _ = env.reset(seed=ep, options=options)
-        actions, controls, active = [], [], []
-        done = False
-        while not done:
-            actions.append(controller(obs))
-            obs, _, terminated, truncated, _ = env.step(actions[-1])
-            controls.append(u.data.ctrl.copy())
-            active.append(u.data.eq_active.copy())
-            done = terminated or truncated
+        actions, controls = record_episode(env, controller, ep, options)
         final = u.data.qpos.copy()
         best_env = best_raw = np.inf
         for _ in range(repeats):
@@ -95,15 +115,8 @@ def measure(env_id: str, episodes: int, repeats: int) -> dict:
             best_env = min(best_env, time.perf_counter() - t0)
             if not np.array_equal(u.data.qpos, final):
                 raise RuntimeError(f"{env_id}: episode {ep} is not deterministic")
-            env.reset(seed=ep, options=options)
-            m, d = u.model, u.data
-            t0 = time.perf_counter()
-            for ctrl, eq in zip(controls, active, strict=True):
-                d.eq_active[:] = eq
-                d.ctrl[:] = ctrl
-                mujoco.mj_step(m, d, nstep=u.frame_skip)
-            best_raw = min(best_raw, time.perf_counter() - t0)
-            if not np.allclose(d.qpos, final, atol=1e-6):
+            best_raw = min(best_raw, replay_seconds(env, controls, ep, options))
+            if not np.allclose(u.data.qpos, final, atol=1e-6):
                 raise RuntimeError(f"{env_id}: the replay of episode {ep} diverged from the env")
         env_time += best_env
         raw_time += best_raw

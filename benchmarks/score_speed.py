@@ -30,9 +30,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import mujoco
-import numpy as np
-
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -62,6 +59,8 @@ def physics_limit(grasps, hand: str = "mano") -> tuple[float, float, int]:
     ``grasps`` (its first grasp), whose controls are replayed with bare ``mj_step`` on the
     same scene from the same reset (fastest of 3 passes). Returns (physics steps per
     second, mean physics steps per episode, physics steps of a full episode)."""
+    from env_speed import record_episode, replay_seconds  # benchmarks/ is on sys.path
+
     from semgrasp_env.controllers import ScriptedGrasp
     from semgrasp_env.scoring.envs import make_env
 
@@ -74,24 +73,9 @@ def physics_limit(grasps, hand: str = "mano") -> tuple[float, float, int]:
     steps, seconds = 0, 0.0
     for i in first.values():
         options = {"grasp_index": i}
-        obs, _ = env.reset(seed=0, options=options)
-        controls, done = [], False
-        while not done:
-            obs, _, terminated, truncated, _ = env.step(controller(obs))
-            controls.append((base.data.ctrl.copy(), base.data.eq_active.copy()))
-            done = terminated or truncated
-        best = np.inf
-        for _ in range(3):
-            env.reset(seed=0, options=options)
-            m, d = base.model, base.data
-            t = time.perf_counter()
-            for ctrl, eq in controls:
-                d.eq_active[:] = eq
-                d.ctrl[:] = ctrl
-                mujoco.mj_step(m, d, nstep=base.frame_skip)
-            best = min(best, time.perf_counter() - t)
+        _, controls = record_episode(env, controller, 0, options)
+        seconds += min(replay_seconds(env, controls, 0, options) for _ in range(3))
         steps += len(controls) * base.frame_skip
-        seconds += best
     full = base.max_steps * base.frame_skip
     env.close()
     return steps / seconds, steps / len(first), full

@@ -23,6 +23,7 @@ from semgrasp_env.controllers import ScriptedGrasp
 from semgrasp_env.mano.kinematics import palm_normal
 from semgrasp_env.paths import asset_path
 from semgrasp_env.scoring.envs import make_env
+from semgrasp_env.scoring.episode import run_episode
 
 SQUEEZES = (0.0, 0.15, 0.3, 0.6, 1.0)
 #: Wrist offsets along the palm normal (m): + towards the object, - away from it.
@@ -44,14 +45,7 @@ def moved(grasps, offset_m: float):
 def lifts(hand: str, grasps, squeeze: float) -> np.ndarray:
     env = make_env(hand, grasps)
     controller = ScriptedGrasp(env, squeeze=squeeze)
-    held = []
-    for i in range(len(grasps)):
-        obs, _ = env.reset(seed=0, options={"grasp_index": i})
-        done = False
-        while not done:
-            obs, _, terminated, truncated, info = env.step(controller(obs))
-            done = terminated or truncated
-        held.append(info["is_success"])
+    held = [run_episode(env, controller, i, 0).success for i in range(len(grasps))]
     env.close()
     return np.array(held)
 

@@ -345,7 +345,6 @@ class LiftEnv(gym.Env, EzPickle):
         # Views into the data read every step (slices of MjData's arrays, never copies).
         self._q, self._qd = d.qpos[scene.finger_qpos], d.qvel[scene.finger_qvel]
         self._sd = d.sensordata[scene.sensors]
-        self._warning_numbers = d.warning.number
         self._released = False
         self._rel_traj: list[NDArray] = []
         self._z_traj: list[float] = []
@@ -408,8 +407,7 @@ class LiftEnv(gym.Env, EzPickle):
         mujoco.mj_step(m, d, nstep=self.frame_skip)
         # MuJoCo resets the data when it meets a bad (NaN, inf or huge) qpos/qvel/qacc and
         # counts a warning, so a warning is the one sign of instability to look for.
-        w, (a, b, c) = self._warning_numbers, scene.unstable_warnings
-        unstable = bool(w[a] + w[b] + w[c] > self._warnings0)
+        unstable = scene.warning_count() > self._warnings0
 
         if unstable:
             obs, self._kp_dist = np.zeros(self._obs_size), 0.0
