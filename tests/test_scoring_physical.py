@@ -23,10 +23,10 @@ def test_metrics_of_a_far_hand_and_of_a_sunk_hand():
     env = make_env("mano", [far, near, sunk])
     probe = PhysicalProbe(env)
     m_far, m_near, m_sunk = (probe.measure(i) for i in range(3))
-    # Nothing touches: no overlap, and the object falls freely for 1 s (no table): MuJoCo's
-    # semi-implicit Euler gives g dt^2 n (n + 1) / 2 after n steps.
+    # Nothing touches: no overlap, and the object falls freely for 35/240 s (73 steps, no
+    # table): MuJoCo's semi-implicit Euler gives g dt^2 n (n + 1) / 2 after n steps.
     assert m_far.penetration_cm == 0 and m_far.intersection_cm3 == 0
-    n, dt = 500, env.unwrapped.physics.timestep
+    n, dt = 73, env.unwrapped.physics.timestep
     assert m_far.displacement_cm == pytest.approx(100 * 9.81 * dt**2 * n * (n + 1) / 2, rel=1e-3)
     # Sinking the hand 2 cm deeper into the can deepens and widens the overlap.
     assert m_sunk.penetration_cm > m_near.penetration_cm

@@ -11,7 +11,9 @@ the grasp pair placed as the lift test places it (palm facing the table, gravity
   geom;
 - simulation displacement (cm): how far the object's centre of mass moves in
   ``displacement_s`` seconds under gravity while the hand is held at the reference, with
-  no table (None when that simulation goes unstable).
+  no table (None when that simulation goes unstable). The default duration is GraspTTA's
+  (35 PyBullet steps of 1/240 s, ~0.146 s), whose simulation displacement the SemGrasp
+  paper reports: a free fall covers 10.4 cm in that time.
 
 :class:`PhysicalProbe` computes them for the grasps of a lift environment, reusing its
 compiled scenes on a separate ``MjData`` so the environment's own state is untouched.
@@ -63,11 +65,14 @@ class MetricsConfig:
     Attributes:
         voxel_m: Voxel pitch of the intersection volume (m). 2 mm resolves the overlap of
             a finger capsule (7-9 mm radius) a few mm deep, finer than ObMan's 5 mm.
-        displacement_s: Simulated time of the displacement test (s).
+        displacement_s: Simulated time of the displacement test (s). The default,
+            35 / 240 s, is GraspTTA's (``metric/simulate.py``: 35 steps of 1/240 s), so
+            the figures compare with the papers that report it; rounded to whole physics
+            steps (73 at the lift environments' 2 ms).
     """
 
     voxel_m: float = 0.002
-    displacement_s: float = 1.0
+    displacement_s: float = 35 / 240
 
     def __post_init__(self) -> None:
         if not 0.0005 <= self.voxel_m <= 0.01:
@@ -84,16 +89,18 @@ def overlapping_pairs(
 
     Pairs whose bounding spheres are apart are not asked.
     """
+    a_ids = np.asarray(geoms_a, dtype=int)
+    b_ids = np.asarray(geoms_b, dtype=int)
+    pos, rb = data.geom_xpos, model.geom_rbound
+    gap = np.linalg.norm(pos[a_ids][:, None] - pos[b_ids][None], axis=-1)
+    near = gap <= rb[a_ids][:, None] + rb[b_ids][None]
     pairs = []
     fromto = np.zeros(6)
-    pos, rb = data.geom_xpos, model.geom_rbound
-    for a in np.asarray(geoms_a, dtype=int):
-        for b in np.asarray(geoms_b, dtype=int):
-            if np.linalg.norm(pos[a] - pos[b]) > rb[a] + rb[b]:
-                continue
-            dist = mujoco.mj_geomDistance(model, data, int(a), int(b), 0.01, fromto)
-            if dist < 0:
-                pairs.append((int(a), int(b), -float(dist)))
+    for i, j in zip(*np.nonzero(near), strict=True):
+        a, b = int(a_ids[i]), int(b_ids[j])
+        dist = mujoco.mj_geomDistance(model, data, a, b, 0.01, fromto)
+        if dist < 0:
+            pairs.append((a, b, -float(dist)))
     return pairs
 
 
