@@ -2,9 +2,10 @@
 
 Prints, per configuration (workers, physical metrics on/off):
 
-- grasps/s end to end (``score_grasps`` from call to return: worker start, episodes,
-  metrics, summary and plots; no pictures), and the mean environment steps an episode
-  took (failed lifts end early, so this is below the protocol's full length);
+- grasps/s end to end (one ``score_grasps`` call in a fresh interpreter, timed from call
+  to return, as a CLI run pays it: worker start, the call's own imports, episodes,
+  metrics, summary and plots; no pictures), and the rate once running (from a run of 2
+  grasps per worker subtracted);
 - the physics limit: the raw ``mujoco.mj_step`` rate over real episodes (one scripted
   episode per object, its controls replayed with bare ``mj_step`` on the same scene)
   divided by the mean physics steps of those episodes, times the workers; and the ratio
@@ -25,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -107,8 +109,8 @@ def main() -> None:
     for workers in args.workers:
         for metrics in (True, False):
             small = grasps[: 2 * workers]
-            t_small, _ = _timed(small, workers, metrics, args.hand)
-            t_full, s = _timed(grasps, workers, metrics, args.hand)
+            t_small, _ = _timed(args.grasps, len(small), workers, metrics, args.hand)
+            t_full, s = _timed(args.grasps, len(grasps), workers, metrics, args.hand)
             gps = len(grasps) / t_full
             marginal = (len(grasps) - len(small)) / max(t_full - t_small, 1e-9)
             fixed = max(0.0, t_full - len(grasps) / marginal)
@@ -120,9 +122,9 @@ def main() -> None:
             )
     print()
     print(
-        f"grasps/s: end to end (call to return); marginal: the rate once running, from a "
-        f"run of {len(grasps)} minus one of 2 per worker; fixed: what is left (worker "
-        "start, summary, plots); ratio = marginal / limit."
+        f"grasps/s: end to end (one call in a fresh process, call to return); marginal: the "
+        f"rate once running, from a run of {len(grasps)} minus one of 2 per worker; fixed: "
+        "what is left (worker start, imports, summary, plots); ratio = marginal / limit."
     )
     print()
     load = os.getloadavg()[0]
@@ -130,19 +132,45 @@ def main() -> None:
     print(f"Load average before the runs: {load_before:.2f}, after: {load:.2f} on {cpus} CPUs")
 
 
-def _timed(grasps, workers: int, metrics: bool, hand: str):
+def _timed(grasps_arg, n: int, workers: int, metrics: bool, hand: str):
+    """Wall time of one ``score_grasps`` call in a fresh interpreter (as a CLI run: the
+    call's own imports, e.g. matplotlib for the plots, are paid), and its summary."""
+    args = {"grasps": grasps_arg, "n": n, "workers": workers, "metrics": metrics, "hand": hand}
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", json.dumps(args)],
+        check=True,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(REPO / "benchmarks")])},
+    )
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    return result["wall"], result["summary"]
+
+
+def _child(spec: str) -> None:
     from semgrasp_env import score_grasps
 
+    args = json.loads(spec)
+    grasps, _ = _grasps(args["grasps"], args["n"])
     with tempfile.TemporaryDirectory() as out:
         t = time.perf_counter()
         s = score_grasps(
-            grasps, out, hand=hand, workers=workers, metrics=metrics, pictures=0, progress=False
+            grasps,
+            out,
+            hand=args["hand"],
+            workers=args["workers"],
+            metrics=args["metrics"],
+            pictures=0,
+            progress=False,
         )
         wall = time.perf_counter() - t
         rows = [json.loads(x) for x in (Path(out) / "results.jsonl").open()]
     assert len(rows) == len(grasps)
-    return wall, s
+    print(json.dumps({"wall": wall, "summary": {"success_rate": s["success_rate"]}}))
 
 
 if __name__ == "__main__":
-    main()
+    if len(sys.argv) == 3 and sys.argv[1] == "--child":
+        _child(sys.argv[2])
+    else:
+        main()

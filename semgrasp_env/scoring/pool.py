@@ -2,7 +2,7 @@
 
 :func:`plan_chunks` groups the items of a run by hand and object (so each worker compiles
 an object's models once) and cuts big groups so that every worker gets a share.
-:func:`run_chunks` yields result records as they come. With more than one worker it
+:class:`WorkerPool` yields result records as they come. With more than one worker it
 starts that many ``spawn`` processes (fresh interpreters: no state inherited from the
 caller, safe with MuJoCo and torch); they ignore Ctrl-C, which the caller handles by
 stopping them, and they stop themselves if the caller dies (``kill -9``). A worker that
@@ -30,7 +30,7 @@ from semgrasp_env.scoring.worker import (
     remove_logging,
 )
 
-__all__ = ["default_workers", "plan_chunks", "run_chunks"]
+__all__ = ["WorkerPool", "default_workers", "plan_chunks"]
 
 #: Chunks per worker the planner aims at (more: better balance, more env rebuilds).
 CHUNKS_PER_WORKER = 3
@@ -61,21 +61,63 @@ def plan_chunks(job: Job, items: Sequence[tuple[int, str, int]], workers: int) -
     return chunks
 
 
-def run_chunks(job: Job, chunks: Sequence[Chunk], workers: int) -> Iterator[dict[str, Any]]:
-    """Yield the record of every item of ``chunks`` as it is finished.
+class WorkerPool:
+    """The workers of one run: started early, fed chunks later.
+
+    With ``workers`` > 1, entering starts that many ``spawn`` processes, which import the
+    package while the caller prepares the chunks (the imports take ~1 s); :meth:`run`
+    then hands them the chunks. With one worker everything runs in this process. Leaving
+    stops the processes that are still alive.
 
     Args:
         job: The run.
-        chunks: From :func:`plan_chunks`.
         workers: Processes to use; 1 runs in this process.
     """
-    workers = max(1, min(workers, len(chunks)))
-    if not chunks:
-        return
-    if workers == 1:
-        yield from _run_here(job, chunks)
-    else:
-        yield from _run_processes(job, chunks, workers)
+
+    def __init__(self, job: Job, workers: int) -> None:
+        self.job = job
+        self.workers = max(1, int(workers))
+        self._ctx = mp.get_context("spawn")
+        self._procs: list = []
+        self._tasks = self._results = None
+
+    def __enter__(self) -> WorkerPool:
+        if self.workers > 1:
+            self._tasks, self._results = self._ctx.Queue(), self._ctx.Queue()
+            self._procs = [
+                self._ctx.Process(
+                    target=_worker_main,
+                    args=(self.job, self._tasks, self._results, os.getpid()),
+                    daemon=True,
+                    name=f"semgrasp-score-{i}",
+                )
+                for i in range(self.workers)
+            ]
+            for p in self._procs:
+                p.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for p in self._procs:
+            if p.is_alive():
+                p.terminate()
+        for p in self._procs:
+            if p.pid is not None:
+                p.join(timeout=5)
+        if self._tasks is not None:
+            self._tasks.close()
+            self._results.close()
+        self._procs = []
+
+    def run(self, chunks: Sequence[Chunk]) -> Iterator[dict[str, Any]]:
+        """Yield the record of every item of ``chunks`` (from :func:`plan_chunks`) as it is
+        finished. Call once."""
+        if not chunks:
+            yield from ()
+        elif not self._procs:
+            yield from _run_here(self.job, chunks)
+        else:
+            yield from _run_processes(self.job, chunks, self._procs, self._tasks, self._results)
 
 
 def _run_here(job: Job, chunks: Sequence[Chunk]) -> Iterator[dict[str, Any]]:
@@ -109,60 +151,37 @@ def _worker_main(job: Job, tasks, results, parent: int) -> None:
         worker.close()
 
 
-def _run_processes(job: Job, chunks: Sequence[Chunk], workers: int) -> Iterator[dict[str, Any]]:
-    ctx = mp.get_context("spawn")
-    tasks, results = ctx.Queue(), ctx.Queue()
+def _run_processes(job: Job, chunks: Sequence[Chunk], procs, tasks, results):
     for cid, chunk in enumerate(chunks):
         tasks.put((cid, chunk))
-    for _ in range(workers):
+    for _ in procs:
         tasks.put((None, None))
-    procs = [
-        ctx.Process(
-            target=_worker_main,
-            args=(job, tasks, results, os.getpid()),
-            daemon=True,
-            name=f"semgrasp-score-{i}",
-        )
-        for i in range(workers)
-    ]
     pending = {cid: list(chunk.items) for cid, chunk in enumerate(chunks)}
     owner: dict[int, int] = {}  # chunk -> pid of the worker on it
     ready: set[int] = set()
-    try:
-        for p in procs:
-            p.start()
-        while pending:
-            try:
-                kind, cid, payload = results.get(timeout=0.5)
-            except queue.Empty:
-                _check_started(procs, ready)
-                yield from _reap(job, chunks, procs, pending, owner)
-                if pending and not any(p.is_alive() for p in procs):
-                    # Everyone exited, yet items are missing: record them, never hang.
-                    for cid in list(pending):
-                        yield from _lost(job, chunks[cid], pending.pop(cid), "worker exited")
-                continue
-            if kind == "ready":
-                ready.add(payload)
-            elif kind == "start":
-                owner[cid] = payload
-            elif kind == "record":
-                items = pending.get(cid)
-                if items:
-                    items.pop(0)  # records of a chunk arrive in item order
-                yield payload
-            elif kind == "done":
-                pending.pop(cid, None)
-                owner.pop(cid, None)
-    finally:
-        for p in procs:
-            if p.is_alive():
-                p.terminate()
-        for p in procs:
-            if p.pid is not None:
-                p.join(timeout=5)
-        tasks.close()
-        results.close()
+    while pending:
+        try:
+            kind, cid, payload = results.get(timeout=0.5)
+        except queue.Empty:
+            _check_started(procs, ready)
+            yield from _reap(job, chunks, procs, pending, owner)
+            if pending and not any(p.is_alive() for p in procs):
+                # Everyone exited, yet items are missing: record them, never hang.
+                for cid in list(pending):
+                    yield from _lost(job, chunks[cid], pending.pop(cid), "worker exited")
+            continue
+        if kind == "ready":
+            ready.add(payload)
+        elif kind == "start":
+            owner[cid] = payload
+        elif kind == "record":
+            items = pending.get(cid)
+            if items:
+                items.pop(0)  # records of a chunk arrive in item order
+            yield payload
+        elif kind == "done":
+            pending.pop(cid, None)
+            owner.pop(cid, None)
 
 
 def _check_started(procs, ready: set[int]) -> None:

@@ -28,7 +28,7 @@ from semgrasp_env.scoring.envs import resolve_hands
 from semgrasp_env.scoring.physical import MetricsConfig
 from semgrasp_env.scoring.pictures import pick_for_pictures, render_pictures
 from semgrasp_env.scoring.policy import resolve_policy
-from semgrasp_env.scoring.pool import default_workers, plan_chunks, run_chunks
+from semgrasp_env.scoring.pool import WorkerPool, default_workers, plan_chunks
 from semgrasp_env.scoring.report import plot_all, write_report
 from semgrasp_env.scoring.results import ResultsStore, check_manifest
 from semgrasp_env.scoring.summary import summarize
@@ -247,15 +247,18 @@ def score_grasps(
             for k in range(trials)
             if (g.id, h, k) not in done
         ]
-        broken = _check_objects([good[i] for i, _, _ in todo], env_kwargs) if todo else {}
-        for i, h, k in todo:
-            if good[i].object in broken:
-                store.append(error_record(job, i, h, k, broken[good[i].object]))
-        todo = [(i, h, k) for i, h, k in todo if good[i].object not in broken]
-        n_workers = workers or default_workers()
-        chunks = plan_chunks(job, todo, n_workers)
-        total = len(hands) * len(good) * trials
-        ran = _run(job, chunks, n_workers, store, total, progress)
+        # Workers start (importing takes them ~1 s) while the objects are checked here;
+        # they get no chunk before the check, which also builds a new mesh's hulls once.
+        n_workers = max(1, min(workers or default_workers(), len(todo)))
+        with WorkerPool(job, n_workers) as pool:
+            broken = _check_objects([good[i] for i, _, _ in todo], env_kwargs) if todo else {}
+            for i, h, k in todo:
+                if good[i].object in broken:
+                    store.append(error_record(job, i, h, k, broken[good[i].object]))
+            todo = [(i, h, k) for i, h, k in todo if good[i].object not in broken]
+            chunks = plan_chunks(job, todo, n_workers)
+            total = len(hands) * len(good) * trials
+            ran = _run(pool, chunks, store, total, progress)
         records = store.records()
     finally:
         store.close()
@@ -312,7 +315,7 @@ def score_grasps(
     return summary
 
 
-def _run(job, chunks, workers, store, total, progress) -> int:
+def _run(pool, chunks, store, total, progress) -> int:
     from tqdm.auto import tqdm
 
     todo = sum(len(c.items) for c in chunks)
@@ -327,7 +330,7 @@ def _run(job, chunks, workers, store, total, progress) -> int:
     )
     held = n = 0
     try:
-        for record in run_chunks(job, chunks, workers):
+        for record in pool.run(chunks):
             store.append(record)
             ran += 1
             if record["status"] == "scored":
