@@ -93,8 +93,12 @@ class WorkerPool:
                 )
                 for i in range(self.workers)
             ]
-            for p in self._procs:
-                p.start()
+            try:
+                for p in self._procs:
+                    p.start()
+            except BaseException:
+                self.__exit__()
+                raise
         return self
 
     def __exit__(self, *exc) -> None:
