@@ -97,13 +97,7 @@ def render_pictures(
     selected = [by_id[str(r["id"])] for r in chosen]
     if not selected:
         return []
-    kwargs = {
-        **dict(env_kwargs or {}),
-        "render_mode": "rgb_array",
-        "width": width,
-        "height": height,
-    }
-    env = make_env(hand, selected, protocol=protocol, env_kwargs=kwargs)
+    env = make_env(hand, selected, protocol=protocol, env_kwargs=env_kwargs)
     renderer = None
     pictures = []
     try:
@@ -125,7 +119,7 @@ def render_pictures(
                 obs, _, terminated, truncated, _ = env.step(action)
                 done = terminated or truncated
             lift_path = folder / f"{stem}_lifted.png"
-            matplotlib.image.imsave(lift_path, env.render())
+            matplotlib.image.imsave(lift_path, renderer.frame(env.unwrapped.data))
             pictures.append(
                 Picture(
                     hand,
@@ -145,7 +139,8 @@ def render_pictures(
 
 
 class _Renderer:
-    """A mujoco.Renderer on the scene's "grasp" camera."""
+    """A mujoco.Renderer on the scene's "grasp" camera (one per scene: both frames of a
+    grasp come from it)."""
 
     def __init__(self, model: mujoco.MjModel, height: int, width: int) -> None:
         self.model = model
