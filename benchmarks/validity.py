@@ -11,8 +11,11 @@ scripted policy (or ``--policy``):
 
 and prints the success rate of each set (targets, issue 8: originals >= 80 %, broken
 copies <= 10 %, for both hands), the ROC AUC of the largest slide between the originals
-and each broken set (1.0: every original slid less than every broken copy), and the
-success of the random offsets by direction (away from the object, sideways, into it).
+and each broken set (1.0: every original slid less than every broken copy), the median
+formation error (mean keypoint distance from the grasp given, when the close ends:
+``formation_error_m``) and its ROC AUC, the share that lifted *and* ended the close within
+1.5 cm of the grasp given (reported only: the success rule does not judge the pose), and
+the success of the random offsets by direction (away from the object, sideways, into it).
 
     .venv/bin/python benchmarks/validity.py
     .venv/bin/python benchmarks/validity.py --hand mano --workers 2 --out /tmp/validity
@@ -29,6 +32,9 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+
+#: Formation error (m) under which "held+formed" counts a lift as the grasp given.
+FORMED_M = 0.015
 
 #: Perturbations: name -> keyword arguments of ``perturb``.
 OFFSET_M = 0.03
@@ -98,7 +104,7 @@ def main() -> int:
     print()
     print(
         f"{'hand':<7} {'set':<9} {'n':>4} {'success':>8} {'95 % CI':>15} {'AUC(slide)':>10} "
-        f"{'target':>8}"
+        f"{'target':>8} {'formed cm':>9} {'AUC(form)':>9} {'held+formed':>11}"
     )
     # Share of each random offset along the palm normal (+1: straight into the object).
     toward = {
@@ -108,7 +114,7 @@ def main() -> int:
     ok = True
     by_direction = {}
     for hand in hands:
-        slides = {}
+        slides, formed = {}, {}
         for name, group in sets.items():
             out = root / f"{hand}_{name}"
             s = score_grasps(
@@ -123,21 +129,39 @@ def main() -> int:
                 progress=False,
             )
             rows = [json.loads(x) for x in (out / "results.jsonl").open()]
-            slides[name] = [r["max_slide_m"] for r in rows if r["status"] == "scored"]
+            scored = [r for r in rows if r["status"] == "scored"]
+            slides[name] = [r["max_slide_m"] for r in scored]
+            # An episode that ended before the release has no formation error: count it as
+            # far from the grasp (inf) for the AUC.
+            formed[name] = [
+                np.inf if r["formation_error_m"] is None else r["formation_error_m"] for r in scored
+            ]
+            held_formed = np.mean(
+                [r["success"] and formed[name][k] <= FORMED_M for k, r in enumerate(scored)]
+            )
             if name == "offset":
                 by_direction[hand] = [(toward[r["id"]], r["success"]) for r in rows]
             rate = s["success_rate"] or 0.0
             target = rate >= 0.8 if name == "original" else rate <= 0.1
             ok &= target
             auc = "" if name == "original" else f"{roc_auc(slides['original'], slides[name]):.3f}"
+            auc_formed = (
+                "" if name == "original" else f"{roc_auc(formed['original'], formed[name]):.3f}"
+            )
             lo, hi = s["ci95"]
             print(
                 f"{hand:<7} {name:<9} {s['n']:>4} {100 * rate:>7.1f}% "
                 f"[{100 * lo:5.1f}, {100 * hi:5.1f}] {auc:>10} "
-                f"{'ok' if target else 'MISSED':>8}"
+                f"{'ok' if target else 'MISSED':>8} {100 * np.median(formed[name]):>9.2f} "
+                f"{auc_formed:>9} {100 * held_formed:>10.1f}%"
             )
     print()
     print("targets: originals >= 80 %, broken copies <= 10 % (each hand)")
+    print(
+        f"formed cm: median formation error; held+formed: lifted and ended the close within "
+        f"{100 * FORMED_M:g} cm of the grasp given (not a target: the success rule does not "
+        "judge the pose)"
+    )
     print()
     print("random 3 cm offsets by direction (c = offset along the palm normal / 3 cm):")
     bins = (("away, c < -0.5", -2.0, -0.5), ("sideways", -0.5, 0.5), ("into, c > 0.5", 0.5, 2.0))

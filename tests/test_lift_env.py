@@ -299,3 +299,33 @@ def test_actions_are_clipped_to_one_then_to_the_control_range(env):
         lo, hi = u._scene.ctrl_lo, u._scene.ctrl_hi
         scaled = np.clip(action.astype(np.float32), -1.0, 1.0) * u._scale
         np.testing.assert_array_equal(u.data.ctrl, np.clip(target + scaled, lo, hi))
+
+
+def test_formation_error_tells_a_grasp_taken_from_one_the_object_blocked():
+    """A bundled can grasp is taken within a centimetre; its copy 3 cm into the can lifts
+    too (the hand stops on the surface and grasps there), but the info says the hand ended
+    its close far from the reference it was given."""
+    import dataclasses
+
+    from semgrasp_env.mano.kinematics import palm_normal
+
+    base = next(
+        g for g in load_grasps(REPO / "assets" / "grasps" / "default.npz") if g.object == "can"
+    )
+    into = dataclasses.replace(
+        base, id="into", transl=base.transl + 0.03 * palm_normal(base.keypoints())
+    )
+    env = gym.make("SemGrasp/MANOLift-v0", grasps=[base, into])
+    controller = ScriptedGrasp(env)
+    final = []
+    for i in range(2):
+        obs, _ = env.reset(seed=0, options={"grasp_index": i})
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(controller(obs))
+            done = terminated or truncated
+        final.append(info)
+    env.close()
+    assert final[0]["is_success"] and final[1]["is_success"]
+    assert final[0]["formation_error_m"] < 0.01
+    assert final[1]["formation_error_m"] > 0.02

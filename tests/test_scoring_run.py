@@ -53,6 +53,7 @@ def test_scores_writes_the_contract_and_resumes(tmp_path):
     assert 0 <= lo <= s["success_rate"] <= hi <= 1
     for m in ("penetration_cm", "intersection_cm3", "displacement_cm"):
         assert s["metrics"][m]["mean"] is not None and s["metrics"][m]["mean"] >= 0
+    assert s["formation_error_m"]["median"] > 0
     rows = lines(out)
     assert len(rows) == 3 and all(list(r) == list(RECORD_FIELDS) for r in rows)
     for r in rows:
@@ -60,6 +61,7 @@ def test_scores_writes_the_contract_and_resumes(tmp_path):
         assert (r["failure"] is None) == r["success"]
         assert r["hand"] == "mano" and r["policy"] == "scripted" and r["seed"] == 0
         assert math.isfinite(r["max_slide_m"]) and r["seconds"] > 0
+        assert r["formation_error_m"] > 0  # the keypoints' distance when the close ended
     # The report and its pictures.
     report = (out / "report.md").read_text()
     for png in ("success_by_object", "max_slide", "failures", "physical_metrics"):

@@ -346,6 +346,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._q, self._qd = d.qpos[scene.finger_qpos], d.qvel[scene.finger_qvel]
         self._sd = d.sensordata[scene.sensors]
         self._released = False
+        self._formation_error = math.nan
         self._rel_traj: list[NDArray] = []
         self._z_traj: list[float] = []
         self._max_slide = 0.0
@@ -393,6 +394,9 @@ class LiftEnv(gym.Env, EzPickle):
         k = min(self._step_count, self.max_steps)  # stepping past the end holds the last
         s = self._schedules[k]
         if s.released and not self._released:
+            # How far the hand is from the reference grasp when the close ends: the mean
+            # keypoint distance of the last observation (reported, not judged).
+            self._formation_error = self._kp_dist
             d.eq_active[scene.weld] = 0
             self._released = True
         if self.protocol.name == "dgrasp":
@@ -455,6 +459,7 @@ class LiftEnv(gym.Env, EzPickle):
         if terminated:
             info["failure"] = self._verdict.failure
             info["verdict"] = self._verdict
+            info["formation_error_m"] = float(self._formation_error)
         if self.render_mode == "human":
             self.render()
         return obs, reward, bool(terminated), False, info

@@ -18,6 +18,9 @@ class EpisodeResult(NamedTuple):
         lift_m: Rise of the object since its release (m).
         max_slide_m: Largest object displacement in the wrist frame since release (m).
         reference_residual_m: Largest keypoint error of the hand at the reference (m).
+        formation_error_m: Mean distance of the hand's keypoints from the reference's when
+            the close ends (m): did the hand take the grasp it was given? (NaN if the
+            episode ended before the release.)
         steps: Environment steps taken.
         seconds: Wall time of the episode (s).
     """
@@ -27,6 +30,7 @@ class EpisodeResult(NamedTuple):
     lift_m: float
     max_slide_m: float
     reference_residual_m: float
+    formation_error_m: float
     steps: int
     seconds: float
 
@@ -64,6 +68,7 @@ def run_episode(env, policy, grasp_index: int, seed: int, *, deterministic: bool
         lift_m=float(info.get("lift_m", 0.0)),
         max_slide_m=float(info.get("max_slide_m", 0.0)),
         reference_residual_m=float(reset_info.get("reference_residual_m", float("nan"))),
+        formation_error_m=float(info.get("formation_error_m", float("nan"))),
         steps=steps,
         seconds=time.perf_counter() - start,
     )

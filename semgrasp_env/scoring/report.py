@@ -234,19 +234,27 @@ def write_report(
             "",
         ]
     L += [
-        "| hand | n | held | success | 95 % interval | mean slide (cm) | penetration (cm) "
-        "| intersection (cm³) | displacement (cm) |",
-        "|---|---:|---:|---:|---|---:|---:|---:|---:|",
+        "| hand | n | held | success | 95 % interval | mean slide (cm) | formation error (cm) "
+        "| penetration (cm) | intersection (cm³) | displacement (cm) |",
+        "|---|---:|---:|---:|---|---:|---:|---:|---:|---:|",
     ]
     for hand, b in s["by_hand"].items():
         m = b["metrics"]
         slide = b["max_slide_m"]["mean"]
+        formed = b["formation_error_m"]["median"]
         L.append(
             f"| {hand} | {b['n']} | {b['successes']} | {_pct(b['success_rate'])} | "
             f"{_ci(b['ci95'])} | {_num(None if slide is None else 100 * slide)} | "
+            f"{_num(None if formed is None else 100 * formed)} | "
             f"{_num(m['penetration_cm']['mean'])} | {_num(m['intersection_cm3']['mean'])} | "
             f"{_num(m['displacement_cm']['mean'])} |"
         )
+    L += [
+        "",
+        "Formation error: the median over episodes of how far the hand's keypoints were from "
+        "the grasp it was given when the close ended (the verdict does not judge the pose; a "
+        "large value under a lift means the hand held the object with another grasp).",
+    ]
     settings = s.get("metrics_settings")
     if settings:
         L += [

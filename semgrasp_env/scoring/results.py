@@ -58,6 +58,7 @@ RECORD_FIELDS = (
     "failure",  # None, a lift failure ("slid", "unstable", ...), or why it was not scored
     "seconds",
     "reference_residual_m",
+    "formation_error_m",  # mean keypoint distance from the reference when the close ends
     "penetration_cm",
     "intersection_cm3",
     "displacement_cm",

@@ -87,6 +87,8 @@ def _block(scored: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     slides = [r["max_slide_m"] for r in scored]
     out["max_slide_m"] = {"mean": _mean(slides), "median": _median(slides)}
     out["lift_m"] = {"mean": _mean(r["lift_m"] for r in scored)}
+    formation = [r.get("formation_error_m") for r in scored]
+    out["formation_error_m"] = {"mean": _mean(formation), "median": _median(formation)}
     # Physical metrics belong to a grasp (and hand), not to a trial: average over grasps.
     per_grasp = {(r["id"], r["hand"]): r for r in scored}.values()
     out["metrics"] = {
@@ -135,7 +137,8 @@ def summarize(
     Returns:
         A JSON-able dict: ``n``, ``successes``, ``success_rate``, ``ci95`` (Wilson 95 %),
         ``by_object`` and ``by_text`` (each {key: {n, successes, success_rate, ci95}}),
-        ``failures`` (reason -> count), ``max_slide_m``, ``lift_m``, ``metrics`` (mean and
+        ``failures`` (reason -> count), ``max_slide_m``, ``lift_m``, ``formation_error_m``
+        (mean and median over episodes), ``metrics`` (mean and
         median of each of :data:`METRICS` over grasps), ``hand`` ("mano", "shadow" or
         "both"), ``hands``, ``by_hand`` (the same block per hand), ``policy``, ``protocol``,
         ``seed``, ``trials``, ``n_grasps``, ``rejected`` / ``errors`` (counts) and

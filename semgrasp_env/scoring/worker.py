@@ -222,6 +222,7 @@ class Worker:
             "failure": result.failure,
             "seconds": time.perf_counter() - start,
             "reference_residual_m": result.reference_residual_m,
+            "formation_error_m": result.formation_error_m,
         }
         if metrics is not None:
             record.update(metrics._asdict())
