@@ -107,6 +107,13 @@ def print_summary(summary: dict, file=None) -> None:
             "(means over grasps)",
             file=file,
         )
+        formed = block["formation_error_m"]["median"]
+        if formed is not None:
+            print(
+                f"  {hand:<6} formation error {100 * formed:.2f} cm (median: how far the hand "
+                "was from the grasp given when the close ended)",
+                file=file,
+            )
     if summary["failures"]:
         reasons = ", ".join(f"{k} {v}" for k, v in summary["failures"].items())
         print(f"  failures: {reasons}", file=file)
