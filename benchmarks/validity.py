@@ -137,7 +137,7 @@ def main() -> int:
                 np.inf if r["formation_error_m"] is None else r["formation_error_m"] for r in scored
             ]
             held_formed = np.mean(
-                [r["success"] and formed[name][k] <= FORMED_M for k, r in enumerate(scored)]
+                [r["success"] and f <= FORMED_M for r, f in zip(scored, formed[name], strict=True)]
             )
             if name == "offset":
                 by_direction[hand] = [(toward[r["id"]], r["success"]) for r in rows]

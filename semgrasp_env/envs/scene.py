@@ -70,9 +70,10 @@ class LiftScene:
         int(mujoco.mjtWarning.mjWARN_BADQPOS),
     )
 
-    def warning_count(self) -> int:
-        """Number of instability warnings MuJoCo raised on this data so far."""
-        n = self.data.warning.number  # a view of MjData's warning counters
+    def warning_count(self, data: mujoco.MjData | None = None) -> int:
+        """Number of instability warnings MuJoCo raised so far on ``data`` (default: the
+        scene's own data; another MjData of the same model, e.g. a probe's, works too)."""
+        n = (self.data if data is None else data).warning.number  # a view of the counters
         a, b, c = self.unstable_warnings
         return int(n[a] + n[b] + n[c])
 

@@ -221,14 +221,14 @@ class PhysicalProbe:
         mujoco.mj_forward(m, data)
         body = scene.object_body
         start = data.xipos[body].copy()
-        warnings0 = sum(int(data.warning[w].number) for w in scene.unstable_warnings)
+        warnings0 = scene.warning_count(data)
         hq, hv = scene.hand_qpos, scene.hand_qvel
         for _ in range(max(1, round(self.config.displacement_s / m.opt.timestep))):
             data.qpos[hq] = ref.qpos
             data.qvel[hv] = 0.0
             mujoco.mj_step(m, data)
         mujoco.mj_kinematics(m, data)
-        warnings = sum(int(data.warning[w].number) for w in scene.unstable_warnings)
+        warnings = scene.warning_count(data)
         moved = float(np.linalg.norm(data.xipos[body] - start))
         if warnings > warnings0 or not math.isfinite(moved):
             return None

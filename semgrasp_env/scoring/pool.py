@@ -117,8 +117,8 @@ class WorkerPool:
         """Yield the record of every item of ``chunks`` (from :func:`plan_chunks`) as it is
         finished. Call once."""
         if not chunks:
-            yield from ()
-        elif not self._procs:
+            return
+        if not self._procs:
             yield from _run_here(self.job, chunks)
         else:
             yield from _run_processes(self.job, chunks, self._procs, self._tasks, self._results)
