@@ -17,7 +17,7 @@ import os
 import queue
 import signal
 from collections import defaultdict
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from semgrasp_env.errors import SemGraspError
@@ -113,15 +113,26 @@ class WorkerPool:
             self._results.close()
         self._procs = []
 
-    def run(self, chunks: Sequence[Chunk]) -> Iterator[dict[str, Any]]:
+    def run(
+        self, chunks: Sequence[Chunk], on_idle: Callable[[], None] | None = None
+    ) -> Iterator[dict[str, Any]]:
         """Yield the record of every item of ``chunks`` (from :func:`plan_chunks`) as it is
-        finished. Call once."""
+        finished. Call once.
+
+        Args:
+            chunks: The chunks to run.
+            on_idle: Called once, in this process, when the first worker process runs out
+                of chunks while others still work: a core is free, and the caller may use
+                it to prepare what follows the run. Never called with one worker.
+        """
         if not chunks:
             return
         if not self._procs:
             yield from _run_here(self.job, chunks)
         else:
-            yield from _run_processes(self.job, chunks, self._procs, self._tasks, self._results)
+            yield from _run_processes(
+                self.job, chunks, self._procs, self._tasks, self._results, on_idle
+            )
 
 
 def _run_here(job: Job, chunks: Sequence[Chunk]) -> Iterator[dict[str, Any]]:
@@ -144,6 +155,7 @@ def _worker_main(job: Job, tasks, results, parent: int) -> None:
         while True:
             cid, chunk = tasks.get()
             if chunk is None:
+                results.put(("idle", None, os.getpid()))
                 break
             results.put(("start", cid, os.getpid()))
             for record in worker.run(chunk):
@@ -155,7 +167,7 @@ def _worker_main(job: Job, tasks, results, parent: int) -> None:
         worker.close()
 
 
-def _run_processes(job: Job, chunks: Sequence[Chunk], procs, tasks, results):
+def _run_processes(job: Job, chunks: Sequence[Chunk], procs, tasks, results, on_idle=None):
     for cid, chunk in enumerate(chunks):
         tasks.put((cid, chunk))
     for _ in procs:
@@ -186,6 +198,9 @@ def _run_processes(job: Job, chunks: Sequence[Chunk], procs, tasks, results):
         elif kind == "done":
             pending.pop(cid, None)
             owner.pop(cid, None)
+        elif kind == "idle" and on_idle is not None:
+            on_idle()
+            on_idle = None
 
 
 def _check_started(procs, ready: set[int]) -> None:

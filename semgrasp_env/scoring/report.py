@@ -19,7 +19,7 @@ import numpy as np
 from semgrasp_env.scoring.pictures import Picture
 from semgrasp_env.scoring.summary import METRICS
 
-__all__ = ["PLOTS", "REPORT_NAME", "plot_all", "write_report"]
+__all__ = ["PLOTS", "REPORT_NAME", "plot_all", "preload", "write_report"]
 
 REPORT_NAME = "report.md"
 #: Plot files written into ``DIR/plots/``.
@@ -27,6 +27,18 @@ PLOTS = ("success_by_object.png", "max_slide.png", "failures.png", "physical_met
 
 _COLOURS = {"mano": "#d08050", "shadow": "#5080c0"}
 _OK, _BAD = "#4a9a5a", "#c05050"
+
+
+def preload() -> None:
+    """Import the parts of matplotlib the plots use (~0.4 s), e.g. in a thread while the
+    last scoring worker finishes, so that :func:`plot_all` does not wait for them. An
+    import that fails is left for :func:`plot_all` to raise where it is handled."""
+    try:
+        import matplotlib.backends.backend_agg
+        import matplotlib.figure
+        import matplotlib.ticker  # noqa: F401
+    except ImportError:
+        return
 
 
 def _figure(w: float, h: float):

@@ -13,6 +13,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -29,7 +30,7 @@ from semgrasp_env.scoring.physical import MetricsConfig
 from semgrasp_env.scoring.pictures import pick_for_pictures, render_pictures
 from semgrasp_env.scoring.policy import resolve_policy
 from semgrasp_env.scoring.pool import WorkerPool, default_workers, plan_chunks
-from semgrasp_env.scoring.report import plot_all, write_report
+from semgrasp_env.scoring.report import plot_all, preload, write_report
 from semgrasp_env.scoring.results import ResultsStore, check_manifest
 from semgrasp_env.scoring.summary import summarize
 from semgrasp_env.scoring.worker import LOG_NAME, Job, error_record
@@ -198,6 +199,7 @@ def score_grasps(
 
     out_dir = Path(out).expanduser()
     store = ResultsStore.open(out_dir)
+    preloading = threading.Thread(target=preload, name="semgrasp-preload", daemon=True)
     try:
         check_manifest(
             out_dir,
@@ -258,7 +260,9 @@ def score_grasps(
             todo = [(i, h, k) for i, h, k in todo if good[i].object not in broken]
             chunks = plan_chunks(job, todo, n_workers)
             total = len(hands) * len(good) * trials
-            ran = _run(pool, chunks, store, total, progress)
+            # The first worker to run out of chunks frees a core: import matplotlib for
+            # the plots there, in a thread, while the others finish.
+            ran = _run(pool, chunks, store, total, progress, on_idle=preloading.start)
         records = store.records()
     finally:
         store.close()
@@ -286,6 +290,8 @@ def score_grasps(
     summary["seconds"] = time.perf_counter() - start
     _write_json(out_dir / SUMMARY_NAME, summary)
 
+    if preloading.ident is not None:  # started: let it finish
+        preloading.join()
     plots = plot_all(records, summary, out_dir, threshold_m=threshold)
     shown, note = [], None
     if pictures:
@@ -315,7 +321,7 @@ def score_grasps(
     return summary
 
 
-def _run(pool, chunks, store, total, progress) -> int:
+def _run(pool, chunks, store, total, progress, on_idle=None) -> int:
     from tqdm.auto import tqdm
 
     todo = sum(len(c.items) for c in chunks)
@@ -330,7 +336,7 @@ def _run(pool, chunks, store, total, progress) -> int:
     )
     held = n = 0
     try:
-        for record in pool.run(chunks):
+        for record in pool.run(chunks, on_idle=on_idle):
             store.append(record)
             ran += 1
             if record["status"] == "scored":
