@@ -10,7 +10,10 @@ scripted policy (or ``--policy``):
   opened together ("both");
 
 and prints the success rate of each set (targets, issue 8: originals >= 80 %, broken
-copies <= 10 %, for both hands), the ROC AUC of the largest slide between the originals
+copies <= 10 %, for both hands) under the default rule (the lift verdict) and under
+``max_penetration_cm=0.5`` (``--max-penetration 0.5``: a held lift of a grasp whose pose,
+as given, is more than 5 mm inside the object fails; Grasp-as-You-Say's success rule), the
+ROC AUC of the largest slide between the originals
 and each broken set (1.0: every original slid less than every broken copy), the median
 formation error (mean keypoint distance from the grasp given, when the close ends:
 ``formation_error_m``) and its ROC AUC, the share that lifted *and* ended the close within
@@ -35,6 +38,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 #: Formation error (m) under which "held+formed" counts a lift as the grasp given.
 FORMED_M = 0.015
+#: The penetration rule scored beside the default (cm): Grasp-as-You-Say's 5 mm.
+MAX_PENETRATION_CM = 0.5
 
 #: Perturbations: name -> keyword arguments of ``perturb``.
 OFFSET_M = 0.03
@@ -76,6 +81,7 @@ def main() -> int:
     from semgrasp_env.grasp_io import load_grasps
     from semgrasp_env.mano.kinematics import palm_normal
     from semgrasp_env.scoring.envs import resolve_hands
+    from semgrasp_env.scoring.summary import wilson_interval
 
     if not Path(args.grasps).exists():
         print(
@@ -103,15 +109,16 @@ def main() -> int:
     print(f"{len(grasps)} grasps from {args.grasps}; policy {args.policy}; folders in {root}")
     print()
     print(
-        f"{'hand':<7} {'set':<9} {'n':>4} {'success':>8} {'95 % CI':>15} {'AUC(slide)':>10} "
-        f"{'target':>8} {'formed cm':>9} {'AUC(form)':>9} {'held+formed':>11}"
+        f"{'hand':<7} {'set':<9} {'n':>4} {'success':>8} {'95 % CI':>15} {'target':>7} "
+        f"{'pen<=0.5':>8} {'target':>7} {'AUC(slide)':>10} {'formed cm':>9} {'AUC(form)':>9} "
+        f"{'held+formed':>11}"
     )
     # Share of each random offset along the palm normal (+1: straight into the object).
     toward = {
         b.id: float((b.transl - a.transl) @ palm_normal(a.keypoints())) / OFFSET_M
         for a, b in zip(grasps, sets["offset"], strict=True)
     }
-    ok = True
+    ok = ok_pen = True
     by_direction = {}
     for hand in hands:
         slides, formed = {}, {}
@@ -125,11 +132,15 @@ def main() -> int:
                 workers=args.workers,
                 seed=args.seed,
                 metrics=False,
+                max_penetration_cm=MAX_PENETRATION_CM,
                 pictures=0,
                 progress=False,
             )
             rows = [json.loads(x) for x in (out / "results.jsonl").open()]
             scored = [r for r in rows if r["status"] == "scored"]
+            # The default rule: the lift verdict alone ("penetrating" lifts held).
+            for r in scored:
+                r["held"] = r["success"] or r["failure"] == "penetrating"
             slides[name] = [r["max_slide_m"] for r in scored]
             # An episode that ended before the release has no formation error: count it as
             # far from the grasp (inf) for the AUC.
@@ -137,26 +148,41 @@ def main() -> int:
                 np.inf if r["formation_error_m"] is None else r["formation_error_m"] for r in scored
             ]
             held_formed = np.mean(
-                [r["success"] and f <= FORMED_M for r, f in zip(scored, formed[name], strict=True)]
+                [r["held"] and f <= FORMED_M for r, f in zip(scored, formed[name], strict=True)]
             )
             if name == "offset":
-                by_direction[hand] = [(toward[r["id"]], r["success"]) for r in rows]
-            rate = s["success_rate"] or 0.0
+                by_direction[hand] = [(toward[r["id"]], r["held"]) for r in scored]
+            n = len(scored)
+            held = sum(r["held"] for r in scored)
+            rate = held / n if n else 0.0
+            rate_pen = s["success_rate"] or 0.0
             target = rate >= 0.8 if name == "original" else rate <= 0.1
+            target_pen = rate_pen >= 0.8 if name == "original" else rate_pen <= 0.1
             ok &= target
+            ok_pen &= target_pen
             auc = "" if name == "original" else f"{roc_auc(slides['original'], slides[name]):.3f}"
             auc_formed = (
                 "" if name == "original" else f"{roc_auc(formed['original'], formed[name]):.3f}"
             )
-            lo, hi = s["ci95"]
+            lo, hi = wilson_interval(held, n)
             print(
-                f"{hand:<7} {name:<9} {s['n']:>4} {100 * rate:>7.1f}% "
-                f"[{100 * lo:5.1f}, {100 * hi:5.1f}] {auc:>10} "
-                f"{'ok' if target else 'MISSED':>8} {100 * np.median(formed[name]):>9.2f} "
-                f"{auc_formed:>9} {100 * held_formed:>10.1f}%"
+                f"{hand:<7} {name:<9} {n:>4} {100 * rate:>7.1f}% "
+                f"[{100 * lo:5.1f}, {100 * hi:5.1f}] {'ok' if target else 'MISSED':>7} "
+                f"{100 * rate_pen:>7.1f}% {'ok' if target_pen else 'MISSED':>7} {auc:>10} "
+                f"{100 * np.median(formed[name]):>9.2f} {auc_formed:>9} "
+                f"{100 * held_formed:>10.1f}%"
             )
     print()
-    print("targets: originals >= 80 %, broken copies <= 10 % (each hand)")
+    print(
+        "targets: originals >= 80 %, broken copies <= 10 % (each hand); success: the lift "
+        f"verdict (default); pen<={MAX_PENETRATION_CM:g}: with max_penetration_cm="
+        f"{MAX_PENETRATION_CM:g} (held, and the grasp as given at most {MAX_PENETRATION_CM:g} cm "
+        "inside the object)"
+    )
+    print(
+        f"targets met: default rule {'yes' if ok else 'no'}; "
+        f"pen<={MAX_PENETRATION_CM:g} {'yes' if ok_pen else 'no'}"
+    )
     print(
         f"formed cm: median formation error; held+formed: lifted and ended the close within "
         f"{100 * FORMED_M:g} cm of the grasp given (not a target: the success rule does not "

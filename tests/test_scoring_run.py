@@ -314,3 +314,54 @@ def test_the_shipped_mano_policy_scores_deterministically(tmp_path):
     strip = ("seconds",)
     rows = [{k: v for k, v in lines(tmp_path / d)[0].items() if k not in strip} for d in "ab"]
     assert rows[0] == rows[1]
+
+
+def test_max_penetration_fails_a_held_grasp_given_inside_the_object(tmp_path):
+    """A bundled can grasp and its copy moved 3 cm into the can both lift (the hand stops on
+    the surface); with max_penetration_cm the copy, whose pose as given is centimetres
+    inside the can, fails as "penetrating". Its depth is the MANO-like hand's whichever
+    hand lifts, so the Shadow record carries the same number."""
+    import dataclasses
+
+    from semgrasp_env.grasp_io import load_grasps
+    from semgrasp_env.mano.kinematics import palm_normal
+
+    base = next(
+        g for g in load_grasps(REPO / "assets" / "grasps" / "default.npz") if g.object == "can"
+    )
+    into = dataclasses.replace(
+        base, id="into", transl=base.transl + 0.03 * palm_normal(base.keypoints())
+    )
+    plain = score_grasps([base, into], tmp_path / "plain", metrics=False, pictures=0, **FAST)
+    assert plain["successes"] == 2 and plain["max_penetration_cm"] is None
+    assert all(r["grasp_penetration_cm"] is None for r in lines(tmp_path / "plain"))
+
+    s = score_grasps(
+        [base, into],
+        tmp_path / "gated",
+        hand="both",
+        metrics=False,
+        pictures=0,
+        max_penetration_cm=0.5,
+        **FAST,
+    )
+    assert s["max_penetration_cm"] == 0.5
+    rows = {(r["id"], r["hand"]): r for r in lines(tmp_path / "gated")}
+    mano_base, mano_into = rows[(base.id, "mano")], rows[("into", "mano")]
+    assert mano_base["success"] and mano_base["grasp_penetration_cm"] <= 0.5
+    assert not mano_into["success"] and mano_into["failure"] == "penetrating"
+    assert mano_into["grasp_penetration_cm"] > 1.0
+    assert mano_into["max_slide_m"] < 0.04  # it held: only the rule fails it
+    for gid in (base.id, "into"):
+        assert rows[(gid, "shadow")]["grasp_penetration_cm"] == pytest.approx(
+            rows[(gid, "mano")]["grasp_penetration_cm"]
+        )
+    assert not rows[("into", "shadow")]["success"]
+    assert "0.5 cm into the object" in (tmp_path / "gated" / "report.md").read_text()
+
+    # Another rule in the same folder is another run: refused, not mixed.
+    with pytest.raises(ResultsError, match="max_penetration_cm"):
+        score_grasps([base, into], tmp_path / "gated", metrics=False, pictures=0, **FAST)
+    for bad in (-1, "0.5", True, float("nan")):
+        with pytest.raises(ConfigError, match="max_penetration_cm"):
+            score_grasps([base], tmp_path / "bad", max_penetration_cm=bad, **FAST)

@@ -71,6 +71,16 @@ def register(subparsers) -> None:
         action="store_true",
         help="skip the physical metrics (penetration, intersection volume, displacement)",
     )
+    parser.add_argument(
+        "--max-penetration",
+        type=float,
+        default=None,
+        metavar="CM",
+        help="also fail a held grasp whose pose, as given, reaches deeper than CM into the "
+        "object (the MANO-like hand at the reference, for either hand; failure "
+        "'penetrating'). 0.5 is Grasp-as-You-Say's rule (held and max penetration < 5 mm). "
+        "Default: the lift verdict alone",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=run)
 
@@ -114,6 +124,12 @@ def print_summary(summary: dict, file=None) -> None:
                 "was from the grasp given when the close ended)",
                 file=file,
             )
+    if summary.get("max_penetration_cm") is not None:
+        print(
+            f"  success also needs the grasp as given to be at most "
+            f"{summary['max_penetration_cm']:g} cm inside the object (--max-penetration)",
+            file=file,
+        )
     if summary["failures"]:
         reasons = ", ".join(f"{k} {v}" for k, v in summary["failures"].items())
         print(f"  failures: {reasons}", file=file)
@@ -160,6 +176,8 @@ def _command(args: argparse.Namespace) -> str:
     ]
     if args.no_metrics:
         parts.append("--no-metrics")
+    if args.max_penetration is not None:
+        parts += ["--max-penetration", f"{args.max_penetration:g}"]
     return shlex.join(parts)
 
 
@@ -176,6 +194,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         protocol=args.protocol,
         metrics=not args.no_metrics,
+        max_penetration_cm=args.max_penetration,
         pictures=args.pictures,
         progress=not args.quiet,
         command=_command(args),

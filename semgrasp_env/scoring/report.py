@@ -239,6 +239,14 @@ def write_report(
         f"over {s['n_grasps']} grasps; Wilson 95 % interval {_ci(s['ci95'])}).",
         "",
     ]
+    if s.get("max_penetration_cm") is not None:
+        L += [
+            "Success also needs the grasp as given to reach at most "
+            f"{s['max_penetration_cm']:g} cm into the object (the MANO-like hand at the "
+            "reference; `--max-penetration`): a held lift of a deeper grasp counts as failed, "
+            '"penetrating".',
+            "",
+        ]
     if s["rejected"] or s["errors"]:
         L += [
             f"Not scored: {s['rejected']} rejected entr{'y' if s['rejected'] == 1 else 'ies'}, "

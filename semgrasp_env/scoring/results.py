@@ -62,6 +62,7 @@ RECORD_FIELDS = (
     "penetration_cm",
     "intersection_cm3",
     "displacement_cm",
+    "grasp_penetration_cm",  # the grasp as given (MANO-like hand), with --max-penetration
 )
 
 #: Values of ``status``: scored by the lift test, rejected by validation (malformed entry,

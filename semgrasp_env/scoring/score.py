@@ -128,6 +128,7 @@ def score_grasps(
     metrics: bool | MetricsConfig = True,
     pictures: int = 4,
     env_kwargs: Mapping[str, Any] | None = None,
+    max_penetration_cm: float | None = None,
     progress: bool = True,
     command: str | None = None,
 ) -> dict[str, Any]:
@@ -153,6 +154,11 @@ def score_grasps(
         pictures: Grasps per hand to render (reference and after the lift); 0 for none.
         env_kwargs: More keyword arguments of the lift environments (``object_mass``,
             ``friction``, ``lift_height``, ``slide_threshold``, ``physics``...).
+        max_penetration_cm: None (default): success is the lift test's verdict alone
+            (DESIGN.md). A number (cm): a held lift also fails, as "penetrating", when the
+            grasp as given reaches deeper than this into the object (the MANO-like hand at
+            the reference, whichever hand lifts; ``grasp_penetration_cm`` in the records).
+            0.5 is the rule of Grasp-as-You-Say (DexGYS): held, and max penetration < 5 mm.
         progress: Show a tqdm progress bar (on stderr).
         command: The command line, quoted in the report.
 
@@ -189,6 +195,15 @@ def score_grasps(
     metrics_config = (
         metrics if isinstance(metrics, MetricsConfig) else (MetricsConfig() if metrics else None)
     )
+    if max_penetration_cm is not None:
+        if isinstance(max_penetration_cm, bool) or not (
+            isinstance(max_penetration_cm, (int, float)) and 0 <= max_penetration_cm < 100
+        ):
+            raise ConfigError(
+                "max_penetration_cm must be a depth in cm (e.g. 0.5) or None, got "
+                f"{max_penetration_cm!r}"
+            )
+        max_penetration_cm = float(max_penetration_cm)
     hands = resolve_hands(hand)
     policy_name = str(policy)
     sources = {h: resolve_policy(policy, h) for h in hands}
@@ -211,6 +226,7 @@ def score_grasps(
                 "deterministic": bool(deterministic),
                 "metrics": None if metrics_config is None else dataclasses.asdict(metrics_config),
                 "env_kwargs": {k: repr(v) for k, v in sorted(env_kwargs.items())},
+                "max_penetration_cm": max_penetration_cm,
                 "version": __version__,
             },
         )
@@ -225,6 +241,7 @@ def score_grasps(
             metrics=metrics_config,
             env_kwargs=env_kwargs,
             log_path=str(out_dir / LOG_NAME),
+            max_penetration_cm=max_penetration_cm,
         )
         for r in rejected:
             for h in hands:
@@ -273,6 +290,7 @@ def score_grasps(
         "grasps": source,
         "out": str(out_dir.resolve()),
         "slide_threshold_m": threshold,
+        "max_penetration_cm": max_penetration_cm,
         "metrics_settings": None if metrics_config is None else dataclasses.asdict(metrics_config),
         "episodes_run": ran,
         "seconds": None,

@@ -45,6 +45,9 @@ class Job:
         metrics: Physical-metric settings, or None to skip them.
         env_kwargs: Extra keyword arguments of the environments (object_mass, physics...).
         log_path: Where workers log MuJoCo warnings and tracebacks (None: not at all).
+        max_penetration_cm: If set, a lift that held fails ("penetrating") when the grasp
+            as given is deeper than this inside the object: the MANO-like hand at the
+            reference, whichever hand lifts (cm).
     """
 
     grasps: tuple[ReferenceGrasp, ...]
@@ -57,6 +60,7 @@ class Job:
     metrics: MetricsConfig | None = dataclasses.field(default_factory=MetricsConfig)
     env_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     log_path: str | None = None
+    max_penetration_cm: float | None = None
 
 
 class Chunk(NamedTuple):
@@ -136,6 +140,7 @@ class _Slot(NamedTuple):
     local: dict[int, int]  # grasp index in the job -> index in the env
     policy: Any
     probe: PhysicalProbe | None
+    given: PhysicalProbe | None  # the MANO-like hand at the grasp given (penetration rule)
 
 
 class Worker:
@@ -149,29 +154,31 @@ class Worker:
         self.job = job
         self._slots: dict[str, _Slot] = {}
         self._metrics: dict[tuple[str, int], PhysicalMetrics] = {}
+        self._given: dict[int, float] = {}  # grasp index -> penetration as given (cm)
 
     def _slot(self, hand: str, obj: str) -> _Slot:
         slot = self._slots.get(hand)
         if slot is not None and slot.object == obj:
             return slot
         if slot is not None:
-            slot.env.close()
+            _close(slot)
             del self._slots[hand]
         job = self.job
         indices = [i for i, g in enumerate(job.grasps) if g.object == obj]
-        env = make_env(
-            hand,
-            [job.grasps[i] for i in indices],
-            protocol=job.protocol,
-            env_kwargs=job.env_kwargs,
-        )
+        grasps = [job.grasps[i] for i in indices]
+        env = make_env(hand, grasps, protocol=job.protocol, env_kwargs=job.env_kwargs)
+        given = None
         try:
             policy = load_policy(job.sources[hand], env)
             probe = PhysicalProbe(env, job.metrics) if job.metrics is not None else None
+            if job.max_penetration_cm is not None:
+                # The grasp as given is a MANO grasp: measure it with the MANO-like hand.
+                given = (probe or PhysicalProbe(env)) if hand == "mano" else None
+                given = given or PhysicalProbe(make_env("mano", grasps))
         except BaseException:
             env.close()
             raise
-        slot = _Slot(obj, env, {g: k for k, g in enumerate(indices)}, policy, probe)
+        slot = _Slot(obj, env, {g: k for k, g in enumerate(indices)}, policy, probe, given)
         self._slots[hand] = slot
         return slot
 
@@ -201,6 +208,11 @@ class Worker:
                 if key not in self._metrics:
                     self._metrics[key] = slot.probe.measure(local)
                 metrics = self._metrics[key]
+            given = None
+            if slot.given is not None:
+                if index not in self._given:
+                    self._given[index] = slot.given.penetration_cm(local)
+                given = self._given[index]
             result = run_episode(
                 slot.env, slot.policy, local, job.seed + trial, deterministic=job.deterministic
             )
@@ -226,13 +238,23 @@ class Worker:
         }
         if metrics is not None:
             record.update(metrics._asdict())
+        if given is not None:
+            record["grasp_penetration_cm"] = given
+            if result.success and given > job.max_penetration_cm:
+                record["success"], record["failure"] = False, "penetrating"
         return record
 
     def close(self) -> None:
         """Close every environment (and its renderer)."""
         for slot in self._slots.values():
-            slot.env.close()
+            _close(slot)
         self._slots.clear()
+
+
+def _close(slot: _Slot) -> None:
+    slot.env.close()
+    if slot.given is not None and slot.given.env is not slot.env.unwrapped:
+        slot.given.env.close()
 
 
 def _message(exc: BaseException) -> str:
