@@ -200,8 +200,8 @@ def score_grasps(
             isinstance(max_penetration_cm, (int, float)) and 0 <= max_penetration_cm < 100
         ):
             raise ConfigError(
-                "max_penetration_cm must be a depth in cm (e.g. 0.5) or None, got "
-                f"{max_penetration_cm!r}"
+                "max_penetration_cm (--max-penetration) must be a depth in cm, >= 0 (e.g. "
+                f"0.5), or None for the lift verdict alone; got {max_penetration_cm!r}"
             )
         max_penetration_cm = float(max_penetration_cm)
     hands = resolve_hands(hand)
