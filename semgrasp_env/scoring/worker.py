@@ -173,8 +173,10 @@ class Worker:
             probe = PhysicalProbe(env, job.metrics) if job.metrics is not None else None
             if job.max_penetration_cm is not None:
                 # The grasp as given is a MANO grasp: measure it with the MANO-like hand.
-                given = (probe or PhysicalProbe(env)) if hand == "mano" else None
-                given = given or PhysicalProbe(make_env("mano", grasps))
+                if hand == "mano":
+                    given = probe or PhysicalProbe(env)
+                else:
+                    given = PhysicalProbe(make_env("mano", grasps))
         except BaseException:
             env.close()
             raise
