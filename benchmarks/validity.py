@@ -18,7 +18,8 @@ and each broken set (1.0: every original slid less than every broken copy), the 
 formation error (mean keypoint distance from the grasp given, when the close ends:
 ``formation_error_m``) and its ROC AUC, the share that lifted *and* ended the close within
 1.5 cm of the grasp given (reported only: the success rule does not judge the pose), and
-the success of the random offsets by direction (away from the object, sideways, into it).
+the success of the random offsets by direction (away from the object, sideways, into it),
+and the Shadow originals' success split by whether the retargeter reached every fingertip.
 
     .venv/bin/python benchmarks/validity.py
     .venv/bin/python benchmarks/validity.py --hand mano --workers 2 --out /tmp/validity
@@ -119,7 +120,7 @@ def main() -> int:
         for a, b in zip(grasps, sets["offset"], strict=True)
     }
     ok = ok_pen = True
-    by_direction = {}
+    by_direction, originals_held = {}, {}
     for hand in hands:
         slides, formed = {}, {}
         for name, group in sets.items():
@@ -152,6 +153,8 @@ def main() -> int:
             )
             if name == "offset":
                 by_direction[hand] = [(toward[r["id"]], r["held"]) for r in scored]
+            if name == "original":
+                originals_held[hand] = {r["id"]: r["held"] for r in scored}
             n = len(scored)
             held = sum(r["held"] for r in scored)
             rate = held / n if n else 0.0
@@ -198,7 +201,29 @@ def main() -> int:
             rate = f"{100 * np.mean(held):.0f} %" if held else "-"
             cells.append(f"{label}: {rate} of {len(held)}")
         print(f"  {hand:<7} " + "; ".join(cells))
+    if "shadow" in originals_held:
+        _shadow_by_reach(grasps, originals_held["shadow"])
     return 0 if ok else 1
+
+
+def _shadow_by_reach(grasps, held: dict) -> None:
+    """Shadow originals split by whether the retargeter reached every fingertip (the fits
+    the lift environment makes: default config, the object's hulls)."""
+    import retarget
+    from semgrasp_env import objects
+
+    hulls = {
+        name: [np.asarray(h.vertices) for h in objects.load_object(name).hulls]
+        for name in sorted({g.object for g in grasps})
+    }
+    fits = retarget.to_shadow(grasps, object=hulls)
+    tip = 100 * retarget.RetargetConfig().unreachable_tip_m
+    print()
+    print(f"shadow originals by retargeting (all fingertips within {tip:g} cm of their targets):")
+    for label, want in (("reached", False), ("not reached", True)):
+        ids = [f.id for f in fits if f.unreachable == want and f.id in held]
+        rate = f"{100 * np.mean([held[i] for i in ids]):.1f} %" if ids else "-"
+        print(f"  {label}: {rate} of {len(ids)} held")
 
 
 if __name__ == "__main__":
