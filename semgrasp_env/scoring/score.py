@@ -166,8 +166,9 @@ def score_grasps(
         The summary (also written to ``out/summary.json``): see
         :func:`semgrasp_env.scoring.summary.summarize` for its keys; it adds
         ``n_entries`` (entries in the input), ``grasps`` (their source), ``out``,
-        ``seconds`` (wall time of this call), ``episodes_run`` and ``pictures_error``
-        (None, or why pictures could not be rendered).
+        ``seconds`` (wall time of this call), ``episodes_run``, ``pictures_error``
+        (None, or why pictures could not be rendered), ``slide_threshold_m``,
+        ``max_penetration_cm`` and ``metrics_settings``.
 
     Raises:
         ConfigError: Bad arguments (unknown hand or policy name, trials < 1, ...).
