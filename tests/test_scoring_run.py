@@ -362,6 +362,21 @@ def test_max_penetration_fails_a_held_grasp_given_inside_the_object(tmp_path):
     # Another rule in the same folder is another run: refused, not mixed.
     with pytest.raises(ResultsError, match="max_penetration_cm"):
         score_grasps([base, into], tmp_path / "gated", metrics=False, pictures=0, **FAST)
+    # A grasp given as keypoints only has no MANO pose to measure: a clear error record.
+    keypoints_only = dataclasses.replace(
+        base, id="kp", global_orient=None, transl=None, hand_pose=None, joints=base.keypoints()
+    )
+    score_grasps(
+        [keypoints_only],
+        tmp_path / "kp",
+        hand="shadow",
+        metrics=False,
+        pictures=0,
+        max_penetration_cm=0.5,
+        **FAST,
+    )
+    (row,) = lines(tmp_path / "kp")
+    assert row["status"] == "error" and "only keypoints" in row["failure"]
     for bad in (-1, "0.5", True, float("nan")):
         with pytest.raises(ConfigError, match="max_penetration_cm"):
             score_grasps([base], tmp_path / "bad", max_penetration_cm=bad, **FAST)

@@ -16,6 +16,7 @@ import traceback
 from collections.abc import Iterator, Mapping
 from typing import Any, NamedTuple
 
+from semgrasp_env.errors import ConfigError
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.scoring.envs import make_env
 from semgrasp_env.scoring.episode import run_episode
@@ -212,6 +213,12 @@ class Worker:
                 metrics = self._metrics[key]
             given = None
             if slot.given is not None:
+                if job.grasps[index].form != "mano":
+                    raise ConfigError(
+                        "max_penetration_cm measures the grasp as given with the MANO-like "
+                        "hand, which needs MANO parameters; this grasp has only keypoints "
+                        "(score it without --max-penetration)"
+                    )
                 if index not in self._given:
                     self._given[index] = slot.given.penetration_cm(local)
                 given = self._given[index]
