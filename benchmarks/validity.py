@@ -111,8 +111,8 @@ def main() -> int:
     print()
     print(
         f"{'hand':<7} {'set':<9} {'n':>4} {'success':>8} {'95 % CI':>15} {'target':>7} "
-        f"{'pen<=0.5':>8} {'target':>7} {'AUC(slide)':>10} {'formed cm':>9} {'AUC(form)':>9} "
-        f"{'held+formed':>11}"
+        f"{'pen<=0.5':>8} {'target':>7} {'pen cm':>6} {'AUC(slide)':>10} {'formed cm':>9} "
+        f"{'AUC(form)':>9} {'held+formed':>11}"
     )
     # Share of each random offset along the palm normal (+1: straight into the object).
     toward = {
@@ -171,7 +171,8 @@ def main() -> int:
             print(
                 f"{hand:<7} {name:<9} {n:>4} {100 * rate:>7.1f}% "
                 f"[{100 * lo:5.1f}, {100 * hi:5.1f}] {'ok' if target else 'MISSED':>7} "
-                f"{100 * rate_pen:>7.1f}% {'ok' if target_pen else 'MISSED':>7} {auc:>10} "
+                f"{100 * rate_pen:>7.1f}% {'ok' if target_pen else 'MISSED':>7} "
+                f"{np.median([r['grasp_penetration_cm'] for r in scored]):>6.2f} {auc:>10} "
                 f"{100 * np.median(formed[name]):>9.2f} {auc_formed:>9} "
                 f"{100 * held_formed:>10.1f}%"
             )
@@ -185,6 +186,10 @@ def main() -> int:
     print(
         f"targets met: default rule {'yes' if ok else 'no'}; "
         f"pen<={MAX_PENETRATION_CM:g} {'yes' if ok_pen else 'no'}"
+    )
+    print(
+        "pen cm: median depth of the grasp as given inside the object (MANO-like hand at the "
+        "reference, grasp_penetration_cm)"
     )
     print(
         f"formed cm: median formation error; held+formed: lifted and ended the close within "
