@@ -202,9 +202,9 @@ def main() -> int:
     for hand, pairs in by_direction.items():
         cells = []
         for label, lo, hi in bins:
-            held = [success for c, success in pairs if lo <= c < hi]
-            rate = f"{100 * np.mean(held):.0f} %" if held else "-"
-            cells.append(f"{label}: {rate} of {len(held)}")
+            lifted = [success for c, success in pairs if lo <= c < hi]
+            rate = f"{100 * np.mean(lifted):.0f} %" if lifted else "-"
+            cells.append(f"{label}: {rate} of {len(lifted)}")
         print(f"  {hand:<7} " + "; ".join(cells))
     if "shadow" in originals_held:
         _shadow_by_reach(grasps, originals_held["shadow"])

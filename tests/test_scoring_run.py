@@ -340,7 +340,6 @@ def test_max_penetration_fails_a_held_grasp_given_inside_the_object(tmp_path):
         [base, into],
         tmp_path / "gated",
         hand="both",
-        metrics=False,
         pictures=0,
         max_penetration_cm=0.5,
         **FAST,
@@ -352,6 +351,8 @@ def test_max_penetration_fails_a_held_grasp_given_inside_the_object(tmp_path):
     assert not mano_into["success"] and mano_into["failure"] == "penetrating"
     assert mano_into["grasp_penetration_cm"] > 1.0
     assert mano_into["max_slide_m"] < 0.04  # it held: only the rule fails it
+    for r in (mano_base, mano_into):  # the MANO hand's own penetration metric is that depth
+        assert r["grasp_penetration_cm"] == r["penetration_cm"]
     for gid in (base.id, "into"):
         assert rows[(gid, "shadow")]["grasp_penetration_cm"] == pytest.approx(
             rows[(gid, "mano")]["grasp_penetration_cm"]
@@ -361,7 +362,7 @@ def test_max_penetration_fails_a_held_grasp_given_inside_the_object(tmp_path):
 
     # Another rule in the same folder is another run: refused, not mixed.
     with pytest.raises(ResultsError, match="max_penetration_cm"):
-        score_grasps([base, into], tmp_path / "gated", metrics=False, pictures=0, **FAST)
+        score_grasps([base, into], tmp_path / "gated", hand="both", pictures=0, **FAST)
     # A grasp given as keypoints only has no MANO pose to measure: a clear error record.
     keypoints_only = dataclasses.replace(
         base, id="kp", global_orient=None, transl=None, hand_pose=None, joints=base.keypoints()

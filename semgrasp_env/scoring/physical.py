@@ -206,9 +206,7 @@ class PhysicalProbe:
     def penetration_cm(self, index: int) -> float:
         """Deepest hand-into-object overlap (cm, >= 0) of grasp ``index`` at its reference
         (the first of :meth:`measure`'s metrics, alone)."""
-        scene, R, t, ref = self._reference(index)
-        data, _ = self._state(scene)
-        self._pose(scene, data, R, t, ref)
+        scene, data = self.reference_data(index)
         return 100.0 * penetration_depth(scene.model, data, scene.hand_geoms, scene.object_geoms)
 
     def measure(self, index: int) -> PhysicalMetrics:

@@ -220,7 +220,11 @@ class Worker:
                         "(score it without --max-penetration)"
                     )
                 if index not in self._given:
-                    self._given[index] = slot.given.penetration_cm(local)
+                    # The MANO hand's metrics already hold it; else measure it alone.
+                    mano = hand == "mano" and metrics is not None
+                    self._given[index] = (
+                        metrics.penetration_cm if mano else slot.given.penetration_cm(local)
+                    )
                 given = self._given[index]
             result = run_episode(
                 slot.env, slot.policy, local, job.seed + trial, deterministic=job.deterministic
