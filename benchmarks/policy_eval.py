@@ -26,9 +26,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from semgrasp_env.policies import layout
 
-import policies
-from policies import layout
+from semgrasp_env import policies
 from semgrasp_env.errors import SemGraspError
 from semgrasp_env.paths import assets_dir
 

@@ -36,15 +36,15 @@ import time
 
 import mink
 import numpy as np
-
-import retarget
-from retarget import RetargetConfig, Retargeter
-from retarget.keypoint_map import keypoint_weights
-from retarget.samples import (
+from semgrasp_env.retarget import RetargetConfig, Retargeter
+from semgrasp_env.retarget.keypoint_map import keypoint_weights
+from semgrasp_env.retarget.samples import (
     natural_mano_grasps,
     random_shadow_poses,
     shadow_keypoints,
 )
+
+from semgrasp_env import retarget
 
 
 class PlainMinkIK(Retargeter):

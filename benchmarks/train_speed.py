@@ -15,7 +15,7 @@ import os
 import tempfile
 from pathlib import Path
 
-import policies
+from semgrasp_env import policies
 
 REPO = Path(__file__).resolve().parents[1]
 SETTINGS = (  # (vec_env, n_envs, torch threads)

@@ -214,8 +214,7 @@ def main() -> int:
 def _shadow_by_reach(grasps, held: dict) -> None:
     """Shadow originals split by whether the retargeter reached every fingertip (the fits
     the lift environment makes: default config, the object's hulls)."""
-    import retarget
-    from semgrasp_env import objects
+    from semgrasp_env import objects, retarget
 
     hulls = {
         name: [np.asarray(h.vertices) for h in objects.load_object(name).hulls]

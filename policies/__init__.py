@@ -11,9 +11,15 @@ Heavy imports (torch, stable-baselines3) happen when these are called, not on im
 
 from __future__ import annotations
 
-from policies.environment import HAND_ENV_IDS, GraspCycle, env_id, make_env, make_vec_env
-from policies.errors import ConfigError, PolicyFileError
-from policies.evaluation import (
+from semgrasp_env.policies.environment import (
+    HAND_ENV_IDS,
+    GraspCycle,
+    env_id,
+    make_env,
+    make_vec_env,
+)
+from semgrasp_env.policies.errors import ConfigError, PolicyFileError
+from semgrasp_env.policies.evaluation import (
     Comparison,
     EvalResult,
     GraspOutcome,
@@ -21,9 +27,9 @@ from policies.evaluation import (
     evaluate,
     format_comparison,
 )
-from policies.hyperparams import DEFAULT_CONFIG, Hyperparams, read_hyperparams
-from policies.loading import SHIPPED, LoadedPolicy, load
-from policies.training import TrainResult, train
+from semgrasp_env.policies.hyperparams import DEFAULT_CONFIG, Hyperparams, read_hyperparams
+from semgrasp_env.policies.loading import SHIPPED, LoadedPolicy, load
+from semgrasp_env.policies.training import TrainResult, train
 
 __all__ = [
     "DEFAULT_CONFIG",

@@ -23,9 +23,9 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+from semgrasp_env.policies import layout
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
-from policies import layout
 from semgrasp_env.envs.success import FAILURES
 
 __all__ = [

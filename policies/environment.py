@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+from semgrasp_env.policies.errors import ConfigError
 
-from policies.errors import ConfigError
 from semgrasp_env.grasp import ReferenceGrasp
 
 __all__ = [

@@ -14,8 +14,9 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
-from policies.environment import load_grasp_set, make_env
-from policies.errors import ConfigError
+from semgrasp_env.policies.environment import load_grasp_set, make_env
+from semgrasp_env.policies.errors import ConfigError
+
 from semgrasp_env.grasp import ReferenceGrasp
 
 __all__ = ["Comparison", "EvalResult", "GraspOutcome", "compare", "evaluate", "format_comparison"]

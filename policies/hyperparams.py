@@ -33,7 +33,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from policies.errors import ConfigError
+from semgrasp_env.policies.errors import ConfigError
 
 __all__ = [
     "DEFAULT_CONFIG",

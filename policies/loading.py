@@ -26,11 +26,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-
-from policies import layout
-from policies.environment import HAND_ENV_IDS
-from policies.errors import PolicyFileError
-from policies.hyperparams import RESIDUAL_WRAPPER
+from semgrasp_env.policies import layout
+from semgrasp_env.policies.environment import HAND_ENV_IDS
+from semgrasp_env.policies.errors import PolicyFileError
+from semgrasp_env.policies.hyperparams import RESIDUAL_WRAPPER
 
 __all__ = ["SHIPPED", "LoadedPolicy", "load", "shipped_dir"]
 

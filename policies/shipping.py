@@ -5,7 +5,8 @@
 scripted controller on the held-out and training grasps, and writes ``MODEL_CARD.md``
 (data, steps, wall time, success rates, command to reproduce)::
 
-    .venv/bin/python -m policies.shipping RUN_DIR --hand mano --heldout assets/grasps/heldout.npz
+    .venv/bin/python -m semgrasp_env.policies.shipping RUN_DIR --hand mano \
+        --heldout assets/grasps/heldout.npz
 """
 
 from __future__ import annotations
@@ -17,10 +18,11 @@ import shutil
 import sys
 from pathlib import Path
 
-from policies import layout
-from policies.errors import ConfigError, PolicyFileError
-from policies.evaluation import Comparison, compare, format_comparison
-from policies.loading import SHIPPED, load, shipped_dir
+from semgrasp_env.policies import layout
+from semgrasp_env.policies.errors import ConfigError, PolicyFileError
+from semgrasp_env.policies.evaluation import Comparison, compare, format_comparison
+from semgrasp_env.policies.loading import SHIPPED, load, shipped_dir
+
 from semgrasp_env.errors import SemGraspError
 
 __all__ = ["ship"]

@@ -29,10 +29,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from policies import layout
-from policies.environment import env_id, load_grasp_set, make_vec_env
-from policies.errors import ConfigError, PolicyFileError
-from policies.hyperparams import RESIDUAL_WRAPPER, Hyperparams, read_hyperparams
+from semgrasp_env.policies import layout
+from semgrasp_env.policies.environment import env_id, load_grasp_set, make_vec_env
+from semgrasp_env.policies.errors import ConfigError, PolicyFileError
+from semgrasp_env.policies.hyperparams import RESIDUAL_WRAPPER, Hyperparams, read_hyperparams
+
 from semgrasp_env.grasp import ReferenceGrasp
 
 __all__ = ["METADATA_FORMAT", "TrainResult", "train"]
@@ -119,16 +120,15 @@ def train(
         GraspFileError, GraspValidationError: Bad grasp files.
     """
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import ProgressBarCallback
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from policies.callbacks import (
+    from semgrasp_env.policies.callbacks import (
         GraspEvalCallback,
         RewardTermsCallback,
         SaveBestBySuccess,
         TimedCheckpointCallback,
     )
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import ProgressBarCallback
+    from stable_baselines3.common.vec_env import VecNormalize
 
     gym_id = env_id(hand)
     hp = read_hyperparams(config, gym_id, overrides)

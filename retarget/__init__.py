@@ -2,7 +2,7 @@
 
 Quick use::
 
-    import retarget
+    from semgrasp_env import retarget
     fits = retarget.to_shadow(keypoints)          # (N, 21, 3) object-frame MANO keypoints
     fits = retarget.to_shadow(grasps)             # or ReferenceGrasps (anything with keypoints())
     retarget.save_fits("fits.npz", fits); fits = retarget.load_fits("fits.npz")
@@ -13,16 +13,20 @@ pose in the object frame), per-keypoint residuals, the largest joint-limit and c
 violations, the iterations and an ``unreachable`` flag.
 """
 
-from retarget.api import retargeter, to_shadow
-from retarget.config import RetargetConfig
-from retarget.coupling import Coupling, coupling_from_model
-from retarget.coupling_limit import CouplingLimit
-from retarget.errors import FitsFileError, RetargetConfigError, RetargetInputError
-from retarget.fit import ShadowFit
-from retarget.fits_io import load_fits, save_fits
-from retarget.geometry import HullSDF, SignedDistance, as_signed_distance
-from retarget.keypoint_map import KEYPOINT_MAP, keypoints_from_targets, targets_from_keypoints
-from retarget.solver import Retargeter
+from semgrasp_env.retarget.api import retargeter, to_shadow
+from semgrasp_env.retarget.config import RetargetConfig
+from semgrasp_env.retarget.coupling import Coupling, coupling_from_model
+from semgrasp_env.retarget.coupling_limit import CouplingLimit
+from semgrasp_env.retarget.errors import FitsFileError, RetargetConfigError, RetargetInputError
+from semgrasp_env.retarget.fit import ShadowFit
+from semgrasp_env.retarget.fits_io import load_fits, save_fits
+from semgrasp_env.retarget.geometry import HullSDF, SignedDistance, as_signed_distance
+from semgrasp_env.retarget.keypoint_map import (
+    KEYPOINT_MAP,
+    keypoints_from_targets,
+    targets_from_keypoints,
+)
+from semgrasp_env.retarget.solver import Retargeter
 
 __all__ = [
     "KEYPOINT_MAP",

@@ -7,12 +7,11 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-
-from retarget.config import RetargetConfig
-from retarget.errors import RetargetInputError
-from retarget.fit import ShadowFit
-from retarget.geometry import as_signed_distance
-from retarget.solver import Retargeter, check_keypoints
+from semgrasp_env.retarget.config import RetargetConfig
+from semgrasp_env.retarget.errors import RetargetInputError
+from semgrasp_env.retarget.fit import ShadowFit
+from semgrasp_env.retarget.geometry import as_signed_distance
+from semgrasp_env.retarget.solver import Retargeter, check_keypoints
 
 __all__ = ["retargeter", "to_shadow"]
 

@@ -6,11 +6,12 @@ import math
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
-from retarget.errors import RetargetConfigError
+from semgrasp_env.retarget.errors import RetargetConfigError
+
 from semgrasp_env.shadow.constants import KEYPOINT_SITES
 
 if TYPE_CHECKING:
-    from retarget.solver import Retargeter
+    from semgrasp_env.retarget.solver import Retargeter
 
 __all__ = ["RetargetConfig"]
 
@@ -143,7 +144,7 @@ class RetargetConfig:
 
     def build(self) -> Retargeter:
         """Return a :class:`retarget.Retargeter` using this configuration."""
-        from retarget.solver import Retargeter
+        from semgrasp_env.retarget.solver import Retargeter
 
         return Retargeter(self)
 

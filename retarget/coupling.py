@@ -8,8 +8,8 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from semgrasp_env.retarget.errors import RetargetConfigError
 
-from retarget.errors import RetargetConfigError
 from semgrasp_env.shadow.constants import COUPLING_TENDONS
 
 __all__ = ["Coupling", "coupling_from_model"]

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import mink
 import numpy as np
-
-from retarget.coupling import Coupling
+from semgrasp_env.retarget.coupling import Coupling
 
 __all__ = ["CouplingLimit"]
 

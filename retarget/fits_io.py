@@ -36,10 +36,10 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
+from semgrasp_env.retarget.config import RetargetConfig
+from semgrasp_env.retarget.errors import FitsFileError
+from semgrasp_env.retarget.fit import ShadowFit
 
-from retarget.config import RetargetConfig
-from retarget.errors import FitsFileError
-from retarget.fit import ShadowFit
 from semgrasp_env.mano.constants import KEYPOINT_NAMES
 from semgrasp_env.shadow.constants import JOINT_NAMES, NQ
 

@@ -14,8 +14,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull, QhullError
-
-from retarget.errors import RetargetInputError
+from semgrasp_env.retarget.errors import RetargetInputError
 
 __all__ = ["HullSDF", "SignedDistance", "as_signed_distance", "transformed"]
 

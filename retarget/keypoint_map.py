@@ -29,8 +29,8 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from semgrasp_env.retarget.config import RetargetConfig
 
-from retarget.config import RetargetConfig
 from semgrasp_env.mano.constants import KEYPOINT_NAMES, TIP_KEYPOINTS
 from semgrasp_env.shadow.constants import KEYPOINT_SITES
 

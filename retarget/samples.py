@@ -24,10 +24,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
+from semgrasp_env.retarget.config import RetargetConfig
+from semgrasp_env.retarget.coupling import coupling_from_model
+from semgrasp_env.retarget.keypoint_map import keypoints_from_targets
 
-from retarget.config import RetargetConfig
-from retarget.coupling import coupling_from_model
-from retarget.keypoint_map import keypoints_from_targets
 from semgrasp_env.mano.constants import JOINT_RANGES
 from semgrasp_env.mano.kinematics import euler_to_rotvec, keypoints
 

@@ -32,15 +32,15 @@ import mink
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from semgrasp_env.retarget.config import RetargetConfig
+from semgrasp_env.retarget.coupling import coupling_from_model
+from semgrasp_env.retarget.coupling_limit import CouplingLimit
+from semgrasp_env.retarget.errors import RetargetInputError
+from semgrasp_env.retarget.fit import ShadowFit
+from semgrasp_env.retarget.geometry import SignedDistance, transformed
+from semgrasp_env.retarget.keypoint_map import keypoint_weights, targets_from_keypoints
+from semgrasp_env.retarget.tasks import CouplingTask, JointLimitTask, KeypointTask, PenetrationTask
 
-from retarget.config import RetargetConfig
-from retarget.coupling import coupling_from_model
-from retarget.coupling_limit import CouplingLimit
-from retarget.errors import RetargetInputError
-from retarget.fit import ShadowFit
-from retarget.geometry import SignedDistance, transformed
-from retarget.keypoint_map import keypoint_weights, targets_from_keypoints
-from retarget.tasks import CouplingTask, JointLimitTask, KeypointTask, PenetrationTask
 from semgrasp_env.mano.constants import TIP_KEYPOINTS
 from semgrasp_env.shadow.constants import NQ, PALM_FRAME_SITE, WRIST_BODY
 from semgrasp_env.shadow.frames import palm_frame, wrist_pose, wrist_qpos

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+from semgrasp_env.retarget.samples import prototype_euler
 
-from retarget.samples import prototype_euler
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.mano.constants import JOINT_RANGES, REST_JOINTS
 from semgrasp_env.mano.kinematics import euler_to_rotvec, keypoints, palm_normal

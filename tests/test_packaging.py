@@ -60,7 +60,13 @@ def test_wheel_installs_into_a_fresh_venv_and_finds_assets(tmp_path):
     (Path(site) / "deps.pth").write_text(sysconfig.get_path("purelib") + "\n")
 
     probe = (
-        "import semgrasp_env, semgrasp_env.paths as p, retarget, policies\n"
+        "import importlib.util, semgrasp_env, semgrasp_env.paths as p\n"
+        "from semgrasp_env import policies, retarget\n"
+        "from semgrasp_env.retarget import tasks\n"
+        "assert importlib.util.find_spec('retarget') is None, 'top-level retarget installed'\n"
+        "assert importlib.util.find_spec('policies') is None, 'top-level policies installed'\n"
+        "from semgrasp_env.policies.loading import shipped_dir\n"
+        "assert shipped_dir('mano').joinpath('model.zip').is_file()\n"
         "assert 'venv' in semgrasp_env.__file__, semgrasp_env.__file__\n"
         "print(p.assets_dir())\n"
         "print(p.asset_path('ASSETS.md').read_text().splitlines()[0])\n"

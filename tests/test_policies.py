@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 import yaml
 from conftest import REPO
+from semgrasp_env.policies import layout
+from semgrasp_env.policies.errors import ConfigError, PolicyFileError
 
-import policies
-from policies import layout
-from policies.errors import ConfigError, PolicyFileError
-from semgrasp_env import load_grasps, save_grasps
+from semgrasp_env import load_grasps, policies, save_grasps
 from semgrasp_env.cli import main
 from semgrasp_env.controllers import ScriptedGrasp
 
@@ -223,7 +222,7 @@ def test_grasp_cycle_visits_each_grasp_once_per_evaluation():
 
 
 def test_ship_writes_a_loadable_policy_with_a_model_card(run_dir, grasp_pair, tmp_path):
-    from policies.shipping import ship
+    from semgrasp_env.policies.shipping import ship
 
     _, heldout = grasp_pair
     dest = ship(run_dir, "mano", heldout=heldout, dest=tmp_path / "mano")
@@ -314,7 +313,7 @@ def test_shipped_config_is_valid_rl_zoo_format_for_both_envs():
 
 
 def test_hyperparams_parsing_like_rl_zoo(tmp_path):
-    from policies.hyperparams import LinearSchedule, parse_value
+    from semgrasp_env.policies.hyperparams import LinearSchedule, parse_value
 
     f = tmp_path / "ppo.yml"
     f.write_text(

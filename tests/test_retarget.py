@@ -6,10 +6,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-
-import retarget
-from retarget import RetargetConfig, RetargetConfigError, RetargetInputError
-from retarget.samples import (
+from semgrasp_env.retarget import RetargetConfig, RetargetConfigError, RetargetInputError
+from semgrasp_env.retarget.samples import (
     GRASP_PROTOTYPES,
     natural_mano_grasps,
     prototype_euler,
@@ -17,6 +15,8 @@ from retarget.samples import (
     shadow_keypoints,
     thumb_target,
 )
+
+from semgrasp_env import retarget
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.mano.constants import JOINT_RANGES, TIP_KEYPOINTS
 from semgrasp_env.mano.kinematics import euler_to_rotvec, keypoints

@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
+from semgrasp_env.retarget import FitsFileError
+from semgrasp_env.retarget.samples import natural_mano_grasps
 
-import retarget
-from retarget import FitsFileError
-from retarget.samples import natural_mano_grasps
+from semgrasp_env import retarget
 from semgrasp_env.cli import main
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.grasp_io import save_grasps

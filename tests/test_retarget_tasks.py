@@ -6,16 +6,15 @@ import mink
 import mujoco
 import numpy as np
 import pytest
+from semgrasp_env.retarget.coupling import coupling_from_model
+from semgrasp_env.retarget.coupling_limit import CouplingLimit
+from semgrasp_env.retarget.errors import RetargetConfigError, RetargetInputError
+from semgrasp_env.retarget.geometry import HullSDF, transformed
+from semgrasp_env.retarget.keypoint_map import KEYPOINT_CLASSES, keypoint_weights
+from semgrasp_env.retarget.samples import natural_mano_grasps
+from semgrasp_env.retarget.tasks import CouplingTask, JointLimitTask, KeypointTask, PenetrationTask
 
-import retarget
-from retarget.coupling import coupling_from_model
-from retarget.coupling_limit import CouplingLimit
-from retarget.errors import RetargetConfigError, RetargetInputError
-from retarget.geometry import HullSDF, transformed
-from retarget.keypoint_map import KEYPOINT_CLASSES, keypoint_weights
-from retarget.samples import natural_mano_grasps
-from retarget.tasks import CouplingTask, JointLimitTask, KeypointTask, PenetrationTask
-from semgrasp_env import shadow
+from semgrasp_env import retarget, shadow
 from semgrasp_env.shadow.constants import KEYPOINT_SITES, TIP_SITES
 
 

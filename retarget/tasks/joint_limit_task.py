@@ -5,8 +5,7 @@ from __future__ import annotations
 import mink
 import mujoco
 import numpy as np
-
-from retarget.errors import RetargetConfigError
+from semgrasp_env.retarget.errors import RetargetConfigError
 
 __all__ = ["JointLimitTask"]
 

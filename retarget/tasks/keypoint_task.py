@@ -8,8 +8,7 @@ import mink
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-
-from retarget.errors import RetargetConfigError, RetargetInputError
+from semgrasp_env.retarget.errors import RetargetConfigError, RetargetInputError
 
 __all__ = ["KeypointTask"]
 

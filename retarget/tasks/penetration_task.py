@@ -8,9 +8,8 @@ import mink
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-
-from retarget.errors import RetargetConfigError
-from retarget.geometry import SignedDistance
+from semgrasp_env.retarget.errors import RetargetConfigError
+from semgrasp_env.retarget.geometry import SignedDistance
 
 __all__ = ["PenetrationTask", "probe_spheres"]
 

@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    import retarget
+    from semgrasp_env import retarget
     from semgrasp_env.cli import EXIT_OK
     from semgrasp_env.grasp_io import load_grasps
 

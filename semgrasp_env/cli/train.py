@@ -123,7 +123,7 @@ def command(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    import policies
+    from semgrasp_env import policies
 
     timesteps = None if args.timesteps is None else int(args.timesteps)
     print(

@@ -238,7 +238,7 @@ class ShadowLiftHand(LiftHand):
     def reference(
         self, grasp: ReferenceGrasp, R: NDArray, t: NDArray, asset: ObjectAsset
     ) -> HandReference:
-        import retarget
+        from semgrasp_env import retarget
         from semgrasp_env.shadow import qpos_in_world
 
         fit = self.fits.get(grasp.id)

@@ -53,7 +53,7 @@ class ShadowLiftEnv(LiftEnv):
     def _make_hand(self) -> LiftHand:
         fits = {}
         if self._fits_path is not None:
-            import retarget
+            from semgrasp_env import retarget
 
             fits = {f.id: f for f in retarget.load_fits(self._fits_path)}
         return ShadowLiftHand(fits, **self._grip)

@@ -73,7 +73,7 @@ class PolicySource(NamedTuple):
 
 def shipped_policy_dir(hand: str) -> Path:
     """Folder of the policy shipped for ``hand`` ("mano", "shadow"): ``policies/<hand>/``."""
-    import policies
+    from semgrasp_env import policies
 
     return Path(policies.__file__).resolve().parent / hand
 
@@ -172,8 +172,8 @@ def load_policy(source: PolicySource, env) -> Policy:
         return ScriptedGrasp(env)
     import torch
 
-    import policies
-    from policies.errors import PolicyFileError
+    from semgrasp_env import policies
+    from semgrasp_env.policies.errors import PolicyFileError
 
     torch.set_num_threads(1)
     try:
