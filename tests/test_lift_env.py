@@ -138,16 +138,13 @@ def test_scripted_controller_acts_like_a_policy(env):
     assert batch.shape == (2, *env.action_space.shape)
 
 
+@pytest.mark.needs_gl
 def test_rgb_array_rendering():
     env = gym.make(
         "SemGrasp/MANOLift-v0", grasps=str(GRASPS), render_mode="rgb_array", width=160, height=120
     )
     env.reset(seed=0)
-    try:
-        frame = env.render()
-    except SemGraspError as exc:  # pragma: no cover - depends on the machine
-        env.close()
-        pytest.skip(f"no OpenGL backend for offscreen rendering: {exc}")
+    frame = env.render()
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
     assert frame.std() > 5  # not a blank image
     env.close()

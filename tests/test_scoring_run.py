@@ -26,6 +26,7 @@ def lines(out):
     return [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
 
 
+@pytest.mark.needs_gl
 def test_scores_writes_the_contract_and_resumes(tmp_path):
     grasps = can_grasps(3)
     out = tmp_path / "run"
@@ -258,6 +259,7 @@ def test_demo_scores_the_bundled_default_or_names_what_is_missing(tmp_path, caps
         assert code == 2 and "default.npz" in captured.err
 
 
+@pytest.mark.needs_gl
 def test_both_hands_are_scored_and_reported_apart(tmp_path):
     s = score_grasps(can_grasps(2), tmp_path, hand="both", pictures=1, **FAST)
     assert s["hand"] == "both" and s["hands"] == ["mano", "shadow"] and s["n"] == 4
