@@ -116,4 +116,4 @@ def test_cli_bad_input_exits_2_with_a_message(tmp_path, capsys):
     assert main(["retarget", str(src), "--out", str(tmp_path / "f.txt")]) == 2
     assert ".npz" in capsys.readouterr().err
     assert main(["retarget", str(src), "--out", str(tmp_path / "f.npz"), "--max-iterations", "0"])
-    assert "max_iterations" in capsys.readouterr().err
+    assert "--max-iterations must be" in capsys.readouterr().err  # the CLI spelling

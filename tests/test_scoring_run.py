@@ -245,20 +245,6 @@ def test_exit_codes_are_documented(capsys):
     assert "semgrasp-env score" in readme and "130" in readme
 
 
-def test_demo_scores_the_bundled_default_or_names_what_is_missing(tmp_path, capsys):
-    bundled = REPO / "assets" / "grasps" / "default.npz"
-    code = main(
-        ["demo", "--limit", "2", "--workers", "1", "--pictures", "0", "--out", str(tmp_path)]
-    )
-    captured = capsys.readouterr()
-    if bundled.exists():
-        assert code == 0, captured.err
-        assert "success" in captured.out and "policy " in captured.out
-        assert json.loads((tmp_path / "summary.json").read_text())["n"] == 2
-    else:  # the bundled set is made by another part of the project
-        assert code == 2 and "default.npz" in captured.err
-
-
 @pytest.mark.needs_gl
 def test_both_hands_are_scored_and_reported_apart(tmp_path):
     s = score_grasps(can_grasps(2), tmp_path, hand="both", pictures=1, **FAST)

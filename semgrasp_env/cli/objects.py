@@ -1,8 +1,10 @@
-"""``semgrasp-env objects list|add``: the bundled objects and the user registry."""
+"""``semgrasp-env objects list|add|remove``: the bundled objects and the user registry."""
 
 from __future__ import annotations
 
 import argparse
+
+from semgrasp_env.cli._common import add_no_progress, handler
 
 __all__ = ["register"]
 
@@ -11,7 +13,7 @@ def register(subparsers) -> None:
     """Add the ``objects`` subcommand."""
     parser = subparsers.add_parser(
         "objects",
-        help="list the bundled and registered objects, or register a mesh",
+        help="list the bundled and registered objects, register a mesh or remove one",
         description=(
             "Objects grasps can name: bundled ones and meshes you registered. A registered "
             "mesh is validated, scaled to metres, decomposed into convex hulls (CoACD, cached) "
@@ -47,7 +49,21 @@ def register(subparsers) -> None:
         help="CoACD concavity threshold (default: the package default)",
     )
     add.add_argument("--force", action="store_true", help="replace an object of that name")
-    add.set_defaults(run=_add)  # fmt: skip
+    add_no_progress(add)
+    add.set_defaults(run=handler(_add, add))
+
+    remove = sub.add_parser(
+        "remove",
+        help="remove registered objects",
+        description=(
+            "Remove registered objects from the user data folder (their stored mesh, hulls "
+            "and metadata; the mesh file they were made from is not touched). Bundled "
+            "objects cannot be removed. Grasp files that name a removed object are rejected "
+            "until it is registered again."
+        ),
+    )
+    remove.add_argument("names", nargs="+", metavar="NAME", help="registered object name")
+    remove.set_defaults(run=handler(_remove, remove))
 
 
 def _usage(parser: argparse.ArgumentParser) -> int:
@@ -91,7 +107,7 @@ def _add(args: argparse.Namespace) -> int:
     )  # fmt: skip
     asset = register_object(
         args.mesh, args.name, scale=args.scale, mass=args.mass, category=args.category,
-        overwrite=args.force, decomposition=config,
+        overwrite=args.force, decomposition=config, progress=not args.no_progress,
     )  # fmt: skip
     ext = asset.mesh.extents * 1000
     print(f"registered {asset.name!r}: {len(asset.mesh.faces)} faces, "
@@ -99,4 +115,39 @@ def _add(args: argparse.Namespace) -> int:
           f"{len(asset.hulls)} convex hulls")  # fmt: skip
     for repair in asset.metadata.get("source_repairs", []):
         print(f"  repaired: {repair}")
+    return 0
+
+
+def _remove(args: argparse.Namespace) -> int:
+    import difflib
+    import shutil
+    from pathlib import Path
+
+    from semgrasp_env.errors import AssetError
+    from semgrasp_env.objects import object_info
+    from semgrasp_env.objects.registry import bundled_names, registered_names
+    from semgrasp_env.paths import data_dir
+
+    root = data_dir("objects").resolve()
+    registered = registered_names()
+    folders = []
+    for name in dict.fromkeys(args.names):  # all checked first: nothing removed on an error
+        if name in bundled_names():
+            raise AssetError(f"{name!r} is a bundled object; only registered objects can be "
+                             "removed")  # fmt: skip
+        if name not in registered:
+            close = difflib.get_close_matches(name, registered, n=3)
+            hint = f" (did you mean {', '.join(close)}?)" if close else ""
+            raise AssetError(f"no registered object {name!r}{hint}; registered: "
+                             f"{', '.join(registered) or 'none'}")  # fmt: skip
+        info = object_info(name)
+        folder = Path(info["folder"]).resolve()
+        if folder.parent != root or folder.name != name:
+            raise AssetError(f"{name!r}: its folder {folder} is not in the registry {root}; "
+                             "nothing removed")  # fmt: skip
+        folders.append((name, folder, info.get("source")))
+    for name, folder, source in folders:
+        shutil.rmtree(folder)
+        made = f" (made from {source})" if source else ""
+        print(f"removed {name!r}{made}")
     return 0

@@ -1,17 +1,35 @@
 """``semgrasp-env retarget GRASPS --out FILE``: fit the Shadow hand to MANO grasps.
 
-Reads a grasp file (``.npz``/``.json``/``.jsonl``, validated by
-:func:`semgrasp_env.grasp_io.load_grasps`), retargets every grasp with
-:func:`retarget.to_shadow` and writes the fits to ``FILE`` (``.npz``; format in
-:mod:`retarget.fits_io`, read back with :func:`retarget.load_fits`). Prints a summary:
-fingertip residuals, unreachable grasps, limit and coupling violations, time per grasp.
+Reads a grasp file (``.npz``/``.json``/``.jsonl``) or a bundled set by name, retargets
+every valid grasp with :func:`semgrasp_env.retarget.to_shadow` and writes the fits to
+``FILE`` (``.npz``; format in :mod:`semgrasp_env.retarget.fits_io`, read back with
+:func:`semgrasp_env.retarget.load_fits`). Invalid entries are listed with their reasons and
+left out, as ``score`` does. Prints a summary: fingertip residuals, unreachable grasps,
+limit and coupling violations, time per grasp.
 """
 
 from __future__ import annotations
 
 import argparse
 
-__all__ = ["register", "run"]
+from semgrasp_env.cli._common import (
+    GRASPS_HELP,
+    HelpFormatter,
+    add_no_progress,
+    exit_codes_epilog,
+    handler,
+)
+
+__all__ = ["EXIT_CODES", "register", "run"]
+
+#: Exit codes of ``semgrasp-env retarget``.
+EXIT_CODES = {
+    0: "every grasp of the file was retargeted",
+    1: "some entries were rejected (listed with their reasons); the others were "
+    "retargeted and written",
+    2: "bad usage or input: unreadable grasp file, no valid grasp, an --out that is not .npz",
+    130: "interrupted (Ctrl-C); nothing is written",
+}
 
 
 def register(subparsers) -> None:
@@ -22,10 +40,13 @@ def register(subparsers) -> None:
             "Retarget each grasp of GRASPS to the Shadow hand by fitting its keypoint sites "
             "to the MANO keypoints (mink IK with joint-limit and coupling losses), and write "
             "the Shadow qpos, residuals and flags to FILE (.npz, read by retarget.load_fits "
-            "and the Shadow lift environment)."
+            "and the Shadow lift environment). Entries of GRASPS that fail validation are "
+            "listed with their reasons and left out; the others are retargeted."
         ),
+        epilog=exit_codes_epilog(EXIT_CODES),
+        formatter_class=HelpFormatter,
     )
-    parser.add_argument("grasps", metavar="GRASPS", help="grasp file (.npz, .json or .jsonl)")
+    parser.add_argument("grasps", metavar="GRASPS", help=GRASPS_HELP)
     parser.add_argument("--out", required=True, metavar="FILE", help="output fits file (.npz)")
     parser.add_argument(
         "--max-iterations",
@@ -34,8 +55,8 @@ def register(subparsers) -> None:
         metavar="N",
         help="mink iterations per grasp (default: RetargetConfig's, 8)",
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.set_defaults(run=run)
+    add_no_progress(parser)
+    parser.set_defaults(run=handler(run, parser))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,17 +66,17 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from semgrasp_env import retarget
-    from semgrasp_env.cli import EXIT_OK
-    from semgrasp_env.grasp_io import load_grasps
+    from semgrasp_env.cli._common import EXIT_PARTIAL, load_valid_grasps, report_rejected
 
     out = Path(args.out)
     if out.suffix.lower() != ".npz":
         raise retarget.FitsFileError(f"--out {out}: the fits file must end in .npz")
-    grasps = load_grasps(args.grasps)
+    loaded = load_valid_grasps(args.grasps)
+    grasps = loaded.grasps
     overrides = {} if args.max_iterations is None else {"max_iterations": args.max_iterations}
     config = retarget.RetargetConfig(**overrides)
     start = time.perf_counter()
-    fits = retarget.to_shadow(grasps, config=config, progress=not args.quiet)
+    fits = retarget.to_shadow(grasps, config=config, progress=not args.no_progress)
     seconds = time.perf_counter() - start
     retarget.save_fits(out, fits, config=config)
     n = len(fits)
@@ -77,4 +98,5 @@ def run(args: argparse.Namespace) -> int:
             f"{len(unreachable)}" + (f" ({shown})" if unreachable else "")
         )
         print(f"{1000 * seconds / n:.2f} ms per grasp")
-    return EXIT_OK
+    report_rejected(loaded.rejected, n + len(loaded.rejected))
+    return EXIT_PARTIAL if loaded.rejected else 0

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from semgrasp_env.cli._common import add_no_progress, handler
+
 __all__ = ["register", "run"]
 
 
@@ -41,8 +43,8 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--iterations", type=int, default=None, help="optimiser steps per round (default 300)"
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.set_defaults(run=run)
+    add_no_progress(parser)
+    parser.set_defaults(run=handler(run, parser))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     }
     config = dataclasses.replace(SynthesisConfig(physics_check=args.physics), **overrides)
     result = synthesize(
-        args.object, n=args.n, seed=args.seed, config=config, progress=not args.quiet
+        args.object, n=args.n, seed=args.seed, config=config, progress=not args.no_progress
     )
     save_grasps(out, result.grasps)
     for grasp, report in zip(result.grasps, result.reports, strict=True):

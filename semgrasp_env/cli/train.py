@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from semgrasp_env.cli._common import GRASPS_HELP, add_no_progress, handler
+
 __all__ = ["register", "run"]
 
 
@@ -31,16 +33,23 @@ def register(subparsers) -> None:
             "SemGrasp/ShadowLift-v0 over a grasp file. DIR gets model.zip, "
             "vecnormalize.pkl, policy.json, checkpoints/, best/ (best held-out success), "
             "eval/evaluations.npz, tb/ (TensorBoard: tensorboard --logdir DIR/tb) and "
-            "monitor/. Load the result with policies.load(DIR) or --policy DIR."
+            "monitor/. Load the result with semgrasp_env.policies.load(DIR) or score --policy DIR."
         ),
         epilog=(
             "Hyperparameters come from an rl-zoo3-format YAML keyed by env id (default: "
-            "policies/configs/ppo.yml); --hyperparams KEY=VALUE overrides single values."
+            "semgrasp_env/policies/configs/ppo.yml); --hyperparams KEY=VALUE overrides "
+            "single values. Grasp files are checked before training starts; a file with "
+            "invalid entries is refused whole (exit 2), naming them."
         ),
     )
-    parser.add_argument("--hand", required=True, choices=("mano", "shadow"))
     parser.add_argument(
-        "--grasps", required=True, type=Path, help="training grasps (.npz, .json, .jsonl)"
+        "--hand",
+        required=True,
+        choices=("mano", "shadow"),
+        help="hand to train: mano (SemGrasp/MANOLift-v0) or shadow (SemGrasp/ShadowLift-v0)",
+    )
+    parser.add_argument(
+        "--grasps", required=True, metavar="GRASPS", help=f"training grasps: {GRASPS_HELP}"
     )
     parser.add_argument(
         "--timesteps",
@@ -49,7 +58,9 @@ def register(subparsers) -> None:
         help="total environment steps, e.g. 5e6 (default: the config's n_timesteps); "
         "with --resume, the total to reach",
     )
-    parser.add_argument("--out", required=True, type=Path, help="run folder (created)")
+    parser.add_argument(
+        "--out", required=True, type=Path, metavar="DIR", help="run folder (created)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of PPO and envs (default 0)")
     parser.add_argument(
         "--resume",
@@ -61,9 +72,10 @@ def register(subparsers) -> None:
     )
     parser.add_argument(
         "--eval-grasps",
-        type=Path,
         default=None,
-        help="held-out grasps for eval/success_rate (default: the training grasps)",
+        metavar="GRASPS",
+        help="held-out grasps for eval/success_rate, a file or a bundled set such as "
+        "heldout (default: the training grasps)",
     )
     parser.add_argument("--fits", type=Path, default=None, help="Shadow: fits of --grasps")
     parser.add_argument(
@@ -94,9 +106,9 @@ def register(subparsers) -> None:
         help="env steps between checkpoints (default 100000; 0: none)",
     )
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_no_progress(parser)
     parser.add_argument("--verbose", action="store_true", help="print SB3's training table")
-    parser.set_defaults(run=run)
+    parser.set_defaults(run=handler(run, parser))
 
 
 def command(args: argparse.Namespace) -> str:
@@ -122,22 +134,36 @@ def command(args: argparse.Namespace) -> str:
     return " ".join(shlex.quote(w) for w in words)
 
 
+def _checked_grasps(name_or_path: str) -> Path:
+    """The grasp file ``name_or_path`` names, after checking that every entry loads."""
+    from semgrasp_env.errors import GraspFileError
+    from semgrasp_env.grasp_io import load_grasps
+    from semgrasp_env.paths import grasp_file
+
+    path = grasp_file(name_or_path)
+    if not load_grasps(path):
+        raise GraspFileError(f"{name_or_path}: the file holds no grasps")
+    return path
+
+
 def run(args: argparse.Namespace) -> int:
     from semgrasp_env import policies
 
     timesteps = None if args.timesteps is None else int(args.timesteps)
+    grasps = _checked_grasps(args.grasps)
+    eval_grasps = None if args.eval_grasps is None else _checked_grasps(args.eval_grasps)
     print(
         f"training {args.hand} on {args.grasps}, evaluating on "
         f"{args.eval_grasps or args.grasps} -> {args.out}"
     )
     result = policies.train(
         args.hand,
-        args.grasps,
+        grasps,
         args.out,
         timesteps=timesteps,
         seed=args.seed,
         resume=args.resume,
-        eval_grasps=args.eval_grasps,
+        eval_grasps=eval_grasps,
         fits=args.fits,
         eval_fits=args.eval_fits,
         config=args.config,
