@@ -7,7 +7,10 @@ to fix it. The CLI turns these into one-line messages and exit code 2.
 
 from __future__ import annotations
 
+import gymnasium.error
+
 __all__ = [
+    "ActionError",
     "AssetError",
     "ConfigError",
     "DecompositionError",
@@ -16,6 +19,7 @@ __all__ = [
     "ManoRangeWarning",
     "MeshError",
     "NonZeroBetasWarning",
+    "ResetNeededError",
     "SemGraspError",
 ]
 
@@ -42,6 +46,17 @@ class DecompositionError(AssetError):
 
 class ConfigError(SemGraspError, ValueError):
     """A configuration value (a dataclass field, a keyword argument) is out of range."""
+
+
+class ActionError(SemGraspError, gymnasium.error.InvalidAction, ValueError):
+    """An action given to ``step`` has the wrong shape or type, or is not finite.
+
+    Also a Gymnasium :class:`~gymnasium.error.InvalidAction` and a :class:`ValueError`.
+    """
+
+
+class ResetNeededError(SemGraspError, gymnasium.error.ResetNeeded):
+    """``step`` was called before ``reset`` (also Gymnasium's ``ResetNeeded``)."""
 
 
 class GraspFileError(SemGraspError):
