@@ -18,6 +18,7 @@ likely fix. :func:`load_grasps` raises on the first invalid entry;
 from __future__ import annotations
 
 import difflib
+import functools
 import json
 import math
 import os
@@ -184,7 +185,7 @@ def _read_entries(path: Path) -> list[tuple[int, dict | Exception]]:
     suffix = path.suffix.lower()
     if suffix == ".npz":
         return list(enumerate(_read_npz(path)))
-    text = path.read_text(encoding="utf-8")
+    text = read_text(path)
     if suffix == ".json":
         try:
             data = json.loads(text)
@@ -214,7 +215,74 @@ def _read_entries(path: Path) -> list[tuple[int, dict | Exception]]:
     return entries
 
 
+def _os_error(path: Path, exc: OSError, what: str) -> GraspFileError:
+    """A one-line :class:`GraspFileError` for an OSError while reading ``path``."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    return GraspFileError(f"{path}: cannot read the {what} ({reason})")
+
+
+def read_text(path: Path) -> str:
+    """The text of a .json/.jsonl grasp file: UTF-8 (a BOM is allowed).
+
+    Raises:
+        GraspFileError: The file cannot be read, is binary, or is not UTF-8 (the message
+            names the byte and position, and whether it looks like Latin-1).
+    """
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise _os_error(path, exc, "grasp file") from None
+    if b"\x00" in data[:65536]:
+        raise GraspFileError(
+            f"{path}: a binary file (it holds NUL bytes), not {path.suffix} text; a grasp "
+            f"file named {path.suffix} is UTF-8 JSON text"
+        )
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        byte = data[exc.start]
+        try:
+            data.decode("latin-1")
+            printable = all(b >= 0x20 or b in (9, 10, 13) for b in data[:65536])
+        except UnicodeDecodeError:  # pragma: no cover - latin-1 decodes every byte
+            printable = False
+        hint = (
+            "it looks like Latin-1 (or another 8-bit encoding) text: re-save it as UTF-8, "
+            "e.g. iconv -f latin1 -t utf-8"
+            if printable
+            else "is it a binary file? a grasp file is UTF-8 JSON text"
+        )
+        raise GraspFileError(
+            f"{path}: not UTF-8 text (byte 0x{byte:02x} at line {line}, offset {exc.start}); {hint}"
+        ) from None
+
+
+#: How every .npz (a zip archive) begins: a local file header, or an empty archive.
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+_NPY_MAGIC = b"\x93NUMPY"
+
+
 def _read_npz(path: Path) -> list[dict]:
+    import zipfile
+    import zlib
+
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except OSError as exc:
+        raise _os_error(path, exc, "grasp file") from None
+    if not head.startswith(_ZIP_MAGIC):
+        if head.startswith(_NPY_MAGIC):
+            raise GraspFileError(
+                f"{path}: a single .npy array, not an .npz archive of named arrays; save "
+                "the grasps with np.savez(path, object=..., global_orient=..., ...)"
+            )
+        what = "an empty file" if not head else f"it begins with bytes {head[:4]!r}"
+        raise GraspFileError(
+            f"{path}: not an .npz file ({what}; an .npz is a zip archive written by "
+            "np.savez): is it another kind of file, or truncated?"
+        )
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
@@ -224,9 +292,16 @@ def _read_npz(path: Path) -> list[dict]:
                 f"{path}: holds Python object arrays, which are not loaded (unsafe); save "
                 "strings as unicode arrays, e.g. np.array(names, dtype=str)"
             ) from None
-        raise GraspFileError(f"{path}: not a readable .npz file ({exc})") from None
-    except (OSError, EOFError) as exc:
-        raise GraspFileError(f"{path}: not a readable .npz file ({exc})") from None
+        raise GraspFileError(f"{path}: not a readable .npz file ({_first_line(exc)})") from None
+    except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError) as exc:
+        raise GraspFileError(
+            f"{path}: a truncated or corrupt .npz archive ({_first_line(exc)}); write it "
+            "again (np.savez)"
+        ) from None
+    except OSError as exc:
+        raise _os_error(path, exc, ".npz file") from None
+    except MemoryError:
+        raise GraspFileError(f"{path}: an array of the .npz is too large to load") from None
     if not arrays:
         raise GraspFileError(f"{path}: the .npz file holds no arrays")
     lengths = {k: (v.shape[0] if v.ndim else None) for k, v in arrays.items()}
@@ -249,6 +324,11 @@ def _read_npz(path: Path) -> list[dict]:
             rec["text"] = None
         records.append(rec)
     return records
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
 def _scalar(value):
@@ -335,6 +415,11 @@ def _parse_entry(raw: Any, index: int, base_dir: Path, known: set[str]) -> Refer
 
 
 def _typo_hint(unknown: Sequence[str]) -> str:
+    return _typo_hint_of(tuple(unknown)) if unknown else ""
+
+
+@functools.lru_cache(maxsize=1024)
+def _typo_hint_of(unknown: tuple[str, ...]) -> str:
     hints = []
     for key in unknown:
         close = difflib.get_close_matches(key, sorted(_KNOWN_FIELDS), n=1)
@@ -361,15 +446,20 @@ def _parse_object(value, base_dir: Path, known: set[str], fail) -> str:
             )
         return str(path.resolve())
     if value not in known:
-        close = difflib.get_close_matches(value, sorted(known), n=1)
-        hint = f"did you mean {close[0]!r}? " if close else ""
-        listing = ", ".join(sorted(known)) or "none"
-        fail(
-            "object",
-            f"unknown object {value!r}; {hint}known objects: {listing}. Give a mesh "
-            "path or register one: semgrasp-env objects add MESH --name NAME",
-        )
+        fail("object", _unknown_object(value, tuple(sorted(known))))
     return value
+
+
+@functools.lru_cache(maxsize=1024)
+def _unknown_object(value: str, known: tuple[str, ...]) -> str:
+    # Cached: a file of 10^5 entries naming the same missing object pays difflib once.
+    close = difflib.get_close_matches(value, known, n=1)
+    hint = f"did you mean {close[0]!r}? " if close else ""
+    listing = ", ".join(known) or "none"
+    return (
+        f"unknown object {value!r}; {hint}known objects: {listing}. Give a mesh "
+        "path or register one: semgrasp-env objects add MESH --name NAME"
+    )
 
 
 def _array(value, field: str, fail) -> np.ndarray:

@@ -59,11 +59,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.run(args))
     except SemGraspError as exc:
-        print(f"semgrasp-env {args.command}: error: {exc}", file=sys.stderr)
+        print(f"semgrasp-env {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:  # a file the command reads or writes: one line, not a traceback
+        print(f"semgrasp-env {args.command}: error: {_os_error(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"semgrasp-env {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _os_error(exc: OSError) -> str:
+    """``path: meaning (ERRNO)``, e.g. ``out/summary.json: No space left on device (ENOSPC)``."""
+    import errno
+    import os
+
+    meaning = exc.strerror or (os.strerror(exc.errno) if exc.errno else str(exc))
+    name = errno.errorcode.get(exc.errno or -1)
+    text = f"{meaning} ({name})" if name else meaning or type(exc).__name__
+    return f"{exc.filename}: {text}" if exc.filename is not None else text
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -12,8 +12,10 @@ EXIT_CODES = {
     0: "every entry was scored (whatever the success rate)",
     1: "scored, but some entries were rejected (malformed, unknown object) or hit an "
     "error; each is a line of results.jsonl with its reason",
-    2: "bad usage or input: unreadable grasp file, no valid grasp, unknown hand or policy, "
-    "missing shipped policy, or an output folder holding another run",
+    2: "bad usage or input: unreadable or corrupt grasp file, no valid grasp, unknown hand "
+    "or policy, a missing or unreadable policy file, a negative seed; or an output folder "
+    "that holds another run, is in use by another run (it is named), or cannot be written "
+    "(read-only, disk full: results written before are kept; rerun to resume)",
     130: "interrupted (Ctrl-C); results so far are kept: rerun the same command to resume",
 }
 
@@ -52,7 +54,7 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--workers", type=int, default=None, metavar="W", help="processes (default: all cores)"
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed, >= 0 (default 0)")
     parser.add_argument(
         "--protocol",
         choices=("semgrasp", "dgrasp"),
@@ -138,12 +140,32 @@ def print_summary(summary: dict, file=None) -> None:
             f"  not scored: {summary['rejected']} rejected, {summary['errors']} errors:",
             file=file,
         )
-        for r in summary["not_scored"][:10]:
+        total = summary.get("not_scored_total", len(summary["not_scored"]))
+        groups = summary.get("not_scored_by_reason") or []
+        if total > 10 and len(groups) > 0:
+            print("    by reason:", file=file)
+            for g in groups[:8]:
+                print(f"    {g['count']:>7} x {g['reason']}", file=file)
+            if len(groups) > 8:
+                print(f"    ... and {len(groups) - 8} more reasons (report.md)", file=file)
+            print("    the first ones:", file=file)
+        shown = 5 if total > 10 else 10
+        for r in summary["not_scored"][:shown]:
             print(f"    entry {r['entry']} ({r['id']}): {r['reason']}", file=file)
-        if len(summary["not_scored"]) > 10:
-            print(f"    ... and {len(summary['not_scored']) - 10} more", file=file)
+        if total > shown:
+            print(f"    ... and {total - shown} more (results.jsonl)", file=file)
+    if summary.get("not_retried"):
+        print(
+            f"  {summary['not_retried']} episode(s) ended in an error "
+            f"{summary.get('max_attempts', 3)} times and are no longer retried by a rerun: "
+            "fix the cause (see score.log), then score them into another --out folder",
+            file=file,
+        )
     if summary.get("pictures_error"):
         print(f"  pictures skipped: {summary['pictures_error']}", file=file)
+    if summary.get("plots_error"):
+        for name, why in summary["plots_error"].items():
+            print(f"  plot {name} not drawn: {why}", file=file)
 
 
 def exit_code(summary: dict) -> int:
@@ -199,6 +221,14 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         command=_command(args),
     )
+    stale = summary.get("stale_lock")
+    if stale:
+        print(
+            f"semgrasp-env score: note: took over the folder from a run that is gone (pid "
+            f"{stale.get('pid', '?')} on {stale.get('host', '?')}, started "
+            f"{stale.get('started', '?')})",
+            file=sys.stderr,
+        )
     print_summary(summary)
     print(f"report: {summary['out']}/report.md")
     code = exit_code(summary)

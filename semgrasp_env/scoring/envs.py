@@ -1,6 +1,8 @@
 """The lift environment of each hand, as scoring makes them.
 
-Adding a hand to scoring is one line in :data:`HAND_ENV_IDS`.
+The ids come from :data:`semgrasp_env.envs.ENV_IDS` (the newest version of each hand's
+``SemGrasp/<Name>Lift-vN``), so a version bump of the environments needs no change here;
+adding a hand to scoring is one line in :data:`_HAND_ENV_NAMES`.
 """
 
 from __future__ import annotations
@@ -15,11 +17,23 @@ from semgrasp_env.grasp import ReferenceGrasp
 
 __all__ = ["HAND_ENV_IDS", "make_env", "resolve_hands"]
 
+#: Name (without namespace and version) of the lift environment of each hand.
+_HAND_ENV_NAMES = {"mano": "MANOLift", "shadow": "ShadowLift"}
+
+
+def _newest_id(name: str) -> str:
+    from semgrasp_env.envs import ENV_IDS
+
+    versions = []
+    for env_id in ENV_IDS:
+        base, _, version = env_id.rpartition("-v")
+        if base.rpartition("/")[2] == name and version.isdigit():
+            versions.append((int(version), env_id))
+    return max(versions)[1] if versions else f"SemGrasp/{name}-v0"
+
+
 #: Gymnasium id of the lift environment of each hand.
-HAND_ENV_IDS = {
-    "mano": "SemGrasp/MANOLift-v0",
-    "shadow": "SemGrasp/ShadowLift-v0",
-}
+HAND_ENV_IDS = {hand: _newest_id(name) for hand, name in _HAND_ENV_NAMES.items()}
 
 
 def resolve_hands(hand: str | Sequence[str]) -> tuple[str, ...]:

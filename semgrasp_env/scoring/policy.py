@@ -33,6 +33,7 @@ __all__ = [
     "Policy",
     "PolicySource",
     "best_policy",
+    "check_policy",
     "load_policy",
     "resolve_policy",
     "shipped_policy_dir",
@@ -99,6 +100,51 @@ def _from_path(path: Path, what: str) -> PolicySource:
         raise AssetError(f"{what}: {path} is not a .zip; pass a stable-baselines3 PPO .zip")
     stats = path.parent / VECNORMALIZE_NAME
     return PolicySource("sb3", path, stats if stats.is_file() else None)
+
+
+#: Members every stable-baselines3 model .zip holds.
+_SB3_MEMBERS = ("data", "policy.pth")
+
+
+def check_policy(source: PolicySource, what: str = "policy") -> None:
+    """Check that the model .zip of ``source`` can be read, before any work (the workers
+    load it once per object; a bad file found there would be an error line per grasp):
+    not a zip, truncated or corrupt (every member's checksum is checked), or not a
+    stable-baselines3 model (no ``data`` / ``policy.pth``). Cheap: no torch import.
+
+    Raises:
+        AssetError: The file cannot be used; the message names it, what is wrong and the fix.
+    """
+    if source.kind != "sb3" or source.model is None:
+        return
+    path = source.model
+    import json
+    import zipfile
+    import zlib
+
+    fix = "pass a stable-baselines3 PPO .zip (model.save(...)) or --policy scripted"
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+            missing = [m for m in _SB3_MEMBERS if m not in names]
+            if missing:
+                raise AssetError(
+                    f"{what}: {path} is a zip but not a stable-baselines3 model (no "
+                    f"{', '.join(missing)} inside); {fix}"
+                )
+            bad = zf.testzip()
+            if bad is not None:
+                raise AssetError(f"{what}: {path} is corrupt ({bad!r} fails its checksum); {fix}")
+            json.loads(zf.read("data"))
+    except AssetError:
+        raise
+    except OSError as exc:
+        raise AssetError(f"{what}: cannot read {path} ({exc.strerror or exc}); {fix}") from None
+    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, NotImplementedError) as exc:
+        raise AssetError(
+            f"{what}: {path} is not a readable model .zip (truncated or corrupt: "
+            f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); {fix}"
+        ) from None
 
 
 def resolve_policy(policy: str | os.PathLike, hand: str) -> PolicySource:

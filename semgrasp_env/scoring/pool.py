@@ -4,20 +4,35 @@
 an object's models once) and cuts big groups so that every worker gets a share.
 :class:`WorkerPool` yields result records as they come. With more than one worker it
 starts that many ``spawn`` processes (fresh interpreters: no state inherited from the
-caller, safe with MuJoCo and torch); they ignore Ctrl-C, which the caller handles by
-stopping them, and they stop themselves if the caller dies (``kill -9``). A worker that
-dies (e.g. a segfault) has the items it had not finished recorded as errors.
+caller, safe with MuJoCo and torch), each with a pipe of its own: the caller hands a
+worker its next chunk when it asks for one, so nothing is queued where nobody reads it
+(Ctrl-C ends a run of any size at once), and a worker that dies holds no lock another
+one waits for.
+
+Faults:
+
+- Ctrl-C: workers ignore SIGINT (they are started with it blocked, so even one still
+  importing never prints a KeyboardInterrupt); the caller stops them.
+- The caller dies (``kill -9``): each worker gets SIGKILL from the kernel at once
+  (Linux ``PR_SET_PDEATHSIG``; elsewhere its pipe's end tells it at the next message),
+  and one still importing checks its parent as soon as it runs.
+- A worker dies (a segfault, ``kill -9``): the item it was scoring becomes an ``error``
+  record ("worker process died ..."; a rerun retries it), the rest of its chunk goes to
+  the other workers, and a replacement worker is started (up to as many as the pool
+  has), so the run goes on.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing as mp
 import os
-import queue
 import signal
-from collections import defaultdict
+import sys
+from collections import defaultdict, deque
 from collections.abc import Callable, Iterator, Sequence
+from multiprocessing.connection import wait
 from typing import Any
 
 from semgrasp_env.errors import SemGraspError
@@ -34,6 +49,9 @@ __all__ = ["WorkerPool", "default_workers", "plan_chunks"]
 
 #: Chunks per worker the planner aims at (more: better balance, more env rebuilds).
 CHUNKS_PER_WORKER = 3
+
+#: How long a stopped worker gets to exit after SIGTERM before SIGKILL (s).
+_STOP_S = 2.0
 
 
 def default_workers() -> int:
@@ -78,40 +96,51 @@ class WorkerPool:
         self.job = job
         self.workers = max(1, int(workers))
         self._ctx = mp.get_context("spawn")
-        self._procs: list = []
-        self._tasks = self._results = None
+        self._handles: list[_Handle] = []
 
     def __enter__(self) -> WorkerPool:
         if self.workers > 1:
-            self._tasks, self._results = self._ctx.Queue(), self._ctx.Queue()
-            self._procs = [
-                self._ctx.Process(
-                    target=_worker_main,
-                    args=(self.job, self._tasks, self._results, os.getpid()),
-                    daemon=True,
-                    name=f"semgrasp-score-{i}",
-                )
-                for i in range(self.workers)
-            ]
             try:
-                for p in self._procs:
-                    p.start()
+                for _ in range(self.workers):
+                    self._handles.append(self._start())
             except BaseException:
                 self.__exit__()
                 raise
         return self
 
+    def _start(self) -> _Handle:
+        """Start one worker process, with SIGINT blocked until it ignores it."""
+        here, there = self._ctx.Pipe(duplex=True)
+        proc = self._ctx.Process(
+            target=_worker_main,
+            args=(self.job, there, os.getpid()),
+            daemon=True,
+            name=f"semgrasp-score-{len(self._handles)}",
+        )
+        try:
+            with _sigint_blocked():  # the child inherits the mask across exec
+                proc.start()
+        except BaseException:
+            here.close()
+            raise
+        finally:
+            there.close()  # the child has its own copy: EOF here when it dies
+        return _Handle(proc, here)
+
     def __exit__(self, *exc) -> None:
-        for p in self._procs:
-            if p.is_alive():
-                p.terminate()
-        for p in self._procs:
-            if p.pid is not None:
-                p.join(timeout=5)
-        if self._tasks is not None:
-            self._tasks.close()
-            self._results.close()
-        self._procs = []
+        handles, self._handles = self._handles, []
+        for h in handles:
+            with contextlib.suppress(OSError):
+                h.conn.close()
+            if h.proc.is_alive():
+                with contextlib.suppress(OSError):
+                    h.proc.terminate()
+        for h in handles:
+            if h.proc.pid is not None:
+                h.proc.join(timeout=_STOP_S)
+                if h.proc.is_alive():  # pragma: no cover - stuck in C code
+                    h.proc.kill()
+                    h.proc.join(timeout=_STOP_S)
 
     def run(
         self, chunks: Sequence[Chunk], on_idle: Callable[[], None] | None = None
@@ -127,12 +156,47 @@ class WorkerPool:
         """
         if not chunks:
             return
-        if not self._procs:
+        if not self._handles:
             yield from _run_here(self.job, chunks)
         else:
             yield from _run_processes(
-                self.job, chunks, self._procs, self._tasks, self._results, on_idle
+                self.job, chunks, self._handles, on_idle=on_idle, restart=self._restart
             )
+
+    def _restart(self) -> _Handle:
+        h = self._start()
+        self._handles.append(h)
+        return h
+
+
+class _Handle:
+    """A worker process, the caller's end of its pipe, and what it is doing."""
+
+    def __init__(self, proc, conn) -> None:
+        self.proc = proc
+        self.conn = conn
+        self.ready = False
+        self.stopped = False  # told there is nothing more
+        self.chunk: tuple[int, Chunk, list] | None = None  # (cid, chunk, items left)
+
+    def send(self, message) -> bool:
+        try:
+            self.conn.send(message)
+        except (OSError, ValueError):  # it died meanwhile: its sentinel says so next
+            return False
+        return True
+
+
+@contextlib.contextmanager
+def _sigint_blocked():
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _run_here(job: Job, chunks: Sequence[Chunk]) -> Iterator[dict[str, Any]]:
@@ -146,83 +210,161 @@ def _run_here(job: Job, chunks: Sequence[Chunk]) -> Iterator[dict[str, Any]]:
         remove_logging(handler)
 
 
-def _worker_main(job: Job, tasks, results, parent: int) -> None:
+def _die_with_parent(parent: int) -> None:
+    """Have the kernel SIGKILL this process when its parent dies (Linux), and exit now if
+    the parent is gone already (it died while this process was importing)."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            pr_set_pdeathsig = 1
+            libc.prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl
+            pass
+    if os.getppid() != parent:
+        os._exit(0)
+
+
+def _worker_main(job: Job, conn, parent: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    _die_with_parent(parent)
     configure_logging(job.log_path)
     worker = Worker(job)
-    results.put(("ready", None, os.getpid()))
     try:
+        conn.send(("ready", os.getpid()))
         while True:
-            cid, chunk = tasks.get()
-            if chunk is None:
-                results.put(("idle", None, os.getpid()))
+            message = conn.recv()  # EOFError: the parent is gone
+            if message[0] == "stop":
                 break
-            results.put(("start", cid, os.getpid()))
+            _, cid, chunk = message
             for record in worker.run(chunk):
-                if os.getppid() != parent:  # the parent is gone: stop
-                    return
-                results.put(("record", cid, record))
-            results.put(("done", cid, None))
+                conn.send(("record", cid, record))
+            conn.send(("done", cid))
+    except (EOFError, OSError):
+        pass  # the parent is gone (or stopped us): nobody to report to
     finally:
         worker.close()
 
 
-def _run_processes(job: Job, chunks: Sequence[Chunk], procs, tasks, results, on_idle=None):
-    for cid, chunk in enumerate(chunks):
-        tasks.put((cid, chunk))
-    for _ in procs:
-        tasks.put((None, None))
-    pending = {cid: list(chunk.items) for cid, chunk in enumerate(chunks)}
-    owner: dict[int, int] = {}  # chunk -> pid of the worker on it
-    ready: set[int] = set()
-    while pending:
+def _signal_name(exitcode: int | None) -> str:
+    if exitcode is None:
+        return "still running"
+    if exitcode < 0:
         try:
-            kind, cid, payload = results.get(timeout=0.5)
-        except queue.Empty:
-            _check_started(procs, ready)
-            yield from _reap(job, chunks, procs, pending, owner)
-            if pending and not any(p.is_alive() for p in procs):
-                # Everyone exited, yet items are missing: record them, never hang.
-                for cid in list(pending):
-                    yield from _lost(job, chunks[cid], pending.pop(cid), "worker exited")
-            continue
-        if kind == "ready":
-            ready.add(payload)
-        elif kind == "start":
-            owner[cid] = payload
-        elif kind == "record":
-            items = pending.get(cid)
-            if items:
-                items.pop(0)  # records of a chunk arrive in item order
-            yield payload
-        elif kind == "done":
-            pending.pop(cid, None)
-            owner.pop(cid, None)
-        elif kind == "idle" and on_idle is not None:
+            return f"killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"killed by signal {-exitcode}"
+    return f"exit code {exitcode}"
+
+
+def _run_processes(
+    job: Job,
+    chunks: Sequence[Chunk],
+    handles: list,
+    *,
+    on_idle: Callable[[], None] | None = None,
+    restart: Callable[[], Any] | None = None,
+) -> Iterator[dict[str, Any]]:
+    """Hand out ``chunks`` to the workers of ``handles`` and yield their records.
+
+    A worker asks for a chunk ("ready", then "done" after each); it gets the next one, or
+    "stop". A worker that dies: its current item is an error record, the rest of its chunk
+    is handed out again, and ``restart`` (if given) starts a replacement, at most as many
+    times as there were workers.
+    """
+    todo = deque(enumerate(chunks))
+    next_cid = len(chunks)
+    restarts = len(handles) if restart is not None else 0
+    deaths: list[str] = []
+    live = list(handles)
+
+    def hand_out(h) -> None:
+        nonlocal on_idle
+        if todo:
+            cid, chunk = todo.popleft()
+            h.chunk = (cid, chunk, list(chunk.items))
+            if not h.send(("chunk", cid, chunk)):
+                todo.appendleft((cid, chunk))  # its death hands it back
+                h.chunk = None
+            return
+        h.chunk, h.stopped = None, True
+        h.send(("stop",))
+        if on_idle is not None and any(o.chunk is not None for o in live):
             on_idle()
             on_idle = None
 
-
-def _check_started(procs, ready: set[int]) -> None:
-    """Raise if a worker died before it was ready (it could not even start)."""
-    for p in procs:
-        if p.pid is not None and not p.is_alive() and p.pid not in ready and p.exitcode:
-            raise SemGraspError(
-                f"a scoring worker process failed to start (exit code {p.exitcode}; its own "
-                "error is printed above). Workers are started with 'spawn', which re-imports "
-                "the main script: from a script, call score_grasps under "
-                '`if __name__ == "__main__":`, or pass workers=1'
-            )
-
-
-def _reap(job, chunks, procs, pending, owner) -> Iterator[dict[str, Any]]:
-    """Record the unfinished items of chunks whose worker died."""
-    dead = {p.pid: p.exitcode for p in procs if not p.is_alive() and p.exitcode not in (0, None)}
-    for cid, pid in list(owner.items()):
-        if pid in dead and cid in pending:
-            reason = f"worker process died (exit code {dead[pid]})"
-            yield from _lost(job, chunks[cid], pending.pop(cid), reason)
-            owner.pop(cid)
+    while todo or any(h.chunk is not None for h in live):
+        if todo and all(h.stopped for h in live):
+            # Chunks are left (a dead worker's), and every worker alive was told there was
+            # nothing more: start one, or record them (never hang).
+            if restarts > 0:
+                restarts -= 1
+                live.append(restart())
+            else:
+                why = "no scoring worker left (" + "; ".join(deaths) + ")"
+                while todo:
+                    _, chunk = todo.popleft()
+                    yield from _lost(job, chunk, chunk.items, why)
+                continue
+        by_conn = {h.conn: h for h in live}
+        by_sentinel = {h.proc.sentinel: h for h in live}
+        for obj in wait([*by_conn, *by_sentinel], timeout=1.0):
+            h = by_conn.get(obj) or by_sentinel.get(obj)
+            if h not in live:
+                continue
+            message = None
+            if obj in by_conn:
+                try:
+                    message = h.conn.recv()
+                except (EOFError, OSError):
+                    message = None
+            if message is None:  # its pipe closed or its process ended
+                h.proc.join(timeout=_STOP_S)
+                live.remove(h)
+                if h.stopped and h.chunk is None and h.proc.exitcode == 0:
+                    continue
+                how = _signal_name(h.proc.exitcode)
+                if not h.ready and (h.proc.exitcode or 0) > 0:
+                    raise SemGraspError(
+                        f"a scoring worker process failed to start ({how}; its own error "
+                        "is printed above). Workers are started with 'spawn', which "
+                        "re-imports the main script: from a script, call score_grasps "
+                        'under `if __name__ == "__main__":`, or pass workers=1'
+                    )
+                deaths.append(how)
+                if h.chunk is not None:
+                    _, chunk, left = h.chunk
+                    h.chunk = None
+                    if left:
+                        yield error_record(
+                            job,
+                            left[0][0],
+                            chunk.hand,
+                            left[0][1],
+                            f"worker process died while scoring it ({how}); rerun the "
+                            "command to retry it",
+                        )
+                        if left[1:]:
+                            todo.appendleft((next_cid, chunk._replace(items=tuple(left[1:]))))
+                            next_cid += 1
+                if todo and restarts > 0:  # a replacement keeps the pool's size
+                    restarts -= 1
+                    live.append(restart())
+                continue
+            kind = message[0]
+            if kind == "ready":
+                h.ready = True
+                hand_out(h)
+            elif kind == "record":
+                if h.chunk is not None and h.chunk[2]:
+                    h.chunk[2].pop(0)  # records of a chunk arrive in item order
+                yield message[2]
+            elif kind == "done":
+                h.chunk = None
+                hand_out(h)
 
 
 def _lost(job: Job, chunk: Chunk, items, reason: str) -> Iterator[dict[str, Any]]:

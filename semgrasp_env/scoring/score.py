@@ -24,14 +24,22 @@ import numpy as np
 from semgrasp_env import __version__
 from semgrasp_env.errors import ConfigError, GraspFileError, SemGraspError
 from semgrasp_env.grasp import ReferenceGrasp
-from semgrasp_env.grasp_io import load_grasps_partial
+from semgrasp_env.grasp_io import load_grasps_partial, read_text
 from semgrasp_env.scoring.envs import resolve_hands
+from semgrasp_env.scoring.lock import FolderLock
 from semgrasp_env.scoring.physical import MetricsConfig
 from semgrasp_env.scoring.pictures import pick_for_pictures, render_pictures
-from semgrasp_env.scoring.policy import resolve_policy
+from semgrasp_env.scoring.policy import check_policy, resolve_policy
 from semgrasp_env.scoring.pool import WorkerPool, default_workers, plan_chunks
-from semgrasp_env.scoring.report import plot_all, preload, write_report
-from semgrasp_env.scoring.results import ResultsStore, check_manifest
+from semgrasp_env.scoring.report import plot_all, preload, write_grasp_table, write_report
+from semgrasp_env.scoring.results import (
+    MAX_ATTEMPTS,
+    ResultsError,
+    ResultsStore,
+    check_manifest,
+    os_error_message,
+    write_text_atomic,
+)
 from semgrasp_env.scoring.summary import summarize
 from semgrasp_env.scoring.worker import LOG_NAME, Job, error_record
 
@@ -61,7 +69,7 @@ def _sha256_grasps(grasps: Sequence[ReferenceGrasp]) -> str:
 def _entry_positions(path: Path, n_entries: int) -> list[int]:
     """File positions of the entries, as the loaders number them (.jsonl: line - 1)."""
     if path.suffix.lower() == ".jsonl":
-        text = path.read_text(encoding="utf-8")
+        text = read_text(path)
         return [i for i, line in enumerate(text.splitlines()) if line.strip()]
     return list(range(n_entries))
 
@@ -109,9 +117,7 @@ def _check_objects(grasps: Sequence[ReferenceGrasp], env_kwargs: Mapping[str, An
 
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(data, indent=2, ensure_ascii=False) + "\n")
 
 
 def score_grasps(
@@ -174,11 +180,23 @@ def score_grasps(
         ConfigError: Bad arguments (unknown hand or policy name, trials < 1, ...).
         GraspFileError: The grasp file cannot be read at all.
         AssetError: A shipped policy is not there, or a policy file cannot be loaded.
-        ResultsError: ``out`` holds another run's results.
+        ResultsError: ``out`` holds another run's results, another run is using it
+            (:class:`~semgrasp_env.scoring.lock.FolderLockedError`, naming it), or it cannot
+            be written (read-only, a full disk: the message names the file and the error;
+            the results written before are intact and a rerun resumes).
         KeyboardInterrupt: Interrupted; everything finished so far is in
             ``results.jsonl`` and a rerun completes the run.
+
+    Faults: an ``error`` line (an exception while scoring, a worker process that died) is
+    retried by a rerun, up to :data:`~semgrasp_env.scoring.results.MAX_ATTEMPTS` attempts;
+    the summary's ``not_retried`` counts those that reached it.
     """
     start = time.perf_counter()
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**31:
+        raise ConfigError(
+            f"seed (--seed) must be an integer from 0 to 2**31 - 1 (episodes reset with "
+            f"seed + trial), got {seed!r}"
+        )
     if int(trials) != trials or trials < 1:
         raise ConfigError(f"trials must be a positive integer, got {trials!r}")
     if workers is not None and (int(workers) != workers or workers < 1):
@@ -208,12 +226,37 @@ def score_grasps(
     hands = resolve_hands(hand)
     policy_name = str(policy)
     sources = {h: resolve_policy(policy, h) for h in hands}
+    for h, src in sources.items():
+        check_policy(src, f"policy {policy_name!r} ({h})")
 
     good, entries, rejected, digest, source = _read_grasps(grasps)
     if not good and not rejected:
         raise GraspFileError(f"{source}: holds no grasps")
 
     out_dir = Path(out).expanduser()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ResultsError(
+            f"cannot create the output folder {os_error_message(exc, out_dir)}"
+        ) from None
+    lock = FolderLock.acquire(out_dir, command)
+    try:
+        return _score_locked(
+            start, lock, out_dir, good, entries, rejected, digest, source, hands, policy_name,
+            sources, trials, workers, seed, protocol, deterministic, metrics_config, pictures,
+            env_kwargs, max_penetration_cm, progress, command,
+        )  # fmt: skip
+    finally:
+        lock.release()
+
+
+def _score_locked(
+    start, lock, out_dir, good, entries, rejected, digest, source, hands, policy_name,
+    sources, trials, workers, seed, protocol, deterministic, metrics_config, pictures,
+    env_kwargs, max_penetration_cm, progress, command,
+) -> dict[str, Any]:  # fmt: skip
+    """The run, once its folder is locked (see :func:`score_grasps`)."""
     store = ResultsStore.open(out_dir)
     preloading = threading.Thread(target=preload, name="semgrasp-preload", daemon=True)
     try:
@@ -244,22 +287,23 @@ def score_grasps(
             log_path=str(out_dir / LOG_NAME),
             max_penetration_cm=max_penetration_cm,
         )
-        for r in rejected:
-            for h in hands:
-                store.append(
-                    {
-                        "id": r.id if r.id is not None else f"entry{r.entry}",
-                        "entry": r.entry,
-                        "hand": h,
-                        "policy": policy_name,
-                        "protocol": protocol,
-                        "status": "rejected",
-                        "success": False,
-                        "failure": f"invalid: {r.reason}",
-                        "seconds": 0.0,
-                    }
-                )
-        done = store.done()
+        # Rejected entries: one batch (one write per MB, one sync), not a sync per line.
+        store.extend(
+            {
+                "id": r.id if r.id is not None else f"entry{r.entry}",
+                "entry": r.entry,
+                "hand": h,
+                "policy": policy_name,
+                "protocol": protocol,
+                "status": "rejected",
+                "success": False,
+                "failure": f"invalid: {r.reason}",
+                "seconds": 0.0,
+            }
+            for r in rejected
+            for h in hands
+        )
+        done = store.finished()  # error lines with attempts left are run again
         todo = [
             (i, h, k)
             for h in hands
@@ -272,9 +316,11 @@ def score_grasps(
         n_workers = max(1, min(workers or default_workers(), len(todo)))
         with WorkerPool(job, n_workers) as pool:
             broken = _check_objects([good[i] for i, _, _ in todo], env_kwargs) if todo else {}
-            for i, h, k in todo:
-                if good[i].object in broken:
-                    store.append(error_record(job, i, h, k, broken[good[i].object]))
+            store.extend(
+                error_record(job, i, h, k, broken[good[i].object])
+                for i, h, k in todo
+                if good[i].object in broken
+            )
             todo = [(i, h, k) for i, h, k in todo if good[i].object not in broken]
             chunks = plan_chunks(job, todo, n_workers)
             total = len(hands) * len(good) * trials
@@ -282,6 +328,7 @@ def score_grasps(
             # the plots there, in a thread, while the others finish.
             ran = _run(pool, chunks, store, total, progress, on_idle=preloading.start)
         records = store.records()
+        exhausted = store.exhausted()
     finally:
         store.close()
 
@@ -296,6 +343,10 @@ def score_grasps(
         "episodes_run": ran,
         "seconds": None,
         "pictures_error": None,
+        "plots_error": None,
+        "not_retried": len(exhausted),
+        "max_attempts": MAX_ATTEMPTS,
+        "stale_lock": lock.stale,
     }
     summary = summarize(
         records,
@@ -311,7 +362,10 @@ def score_grasps(
 
     if preloading.ident is not None:  # started: let it finish
         preloading.join()
-    plots = plot_all(records, summary, out_dir, threshold_m=threshold)
+    failed: dict[str, str] = {}
+    plots = plot_all(records, summary, out_dir, threshold_m=threshold, failed=failed)
+    if failed:
+        summary["plots_error"] = failed
     shown, note = [], None
     if pictures:
         try:
@@ -328,6 +382,9 @@ def score_grasps(
                     deterministic=deterministic,
                     env_kwargs=env_kwargs,
                 )
+        except OSError as exc:  # a full disk: the numbers stand without pictures
+            summary["pictures_error"] = os_error_message(exc)
+            note = f"Pictures could not be written ({summary['pictures_error']})."
         except Exception as exc:  # no OpenGL backend: the numbers stand without pictures
             summary["pictures_error"] = f"{type(exc).__name__}: {exc}"
             note = (
@@ -335,7 +392,17 @@ def score_grasps(
                 "without a display set MUJOCO_GL=osmesa (or egl) and rerun the command."
             )
     summary["seconds"] = time.perf_counter() - start
-    write_report(out_dir, summary, plots, shown, pictures_note=note, command=command)
+    write_grasp_table(out_dir, records, shown, max_penetration_cm)
+    write_report(
+        out_dir,
+        summary,
+        plots,
+        shown,
+        pictures_note=note,
+        command=command,
+        records=records,
+        plots_failed=failed,
+    )
     _write_json(out_dir / SUMMARY_NAME, summary)
     return summary
 

@@ -9,16 +9,52 @@ beside them, never silently folded into the rate.
 from __future__ import annotations
 
 import math
+import re
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-__all__ = ["METRICS", "summarize", "wilson_interval"]
+__all__ = ["METRICS", "NOT_SCORED_LISTED", "reason_kind", "summarize", "wilson_interval"]
 
 #: Physical metrics of a grasp averaged in the summary (result field names).
 METRICS = ("penetration_cm", "intersection_cm3", "displacement_cm")
+
+#: Entries (or episodes) that were not scored listed one by one in the summary; every one
+#: is a line of results.jsonl, and ``not_scored_by_reason`` counts them all.
+NOT_SCORED_LISTED = 50
+#: Reasons told apart in ``not_scored_by_reason`` (the rest are counted as one), and the
+#: examples given for each.
+_REASONS = 20
+_EXAMPLES = 3
+
+# "grasp 'g7' / entry 7, field 'hand_pose': wrong shape..." -> the field and the fault.
+_HEAD = re.compile(r"^(?:grasp .+? / )?entry \d+(?:, field '(?P<field>[^']+)')?: ")
+_QUOTED = re.compile(r"'[^']*'|\"[^\"]*\"")
+_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", re.I)
+
+
+def reason_kind(reason: str | None) -> str:
+    """The kind of a not-scored reason, without what is particular to one entry (its id,
+    entry number, quoted values, numbers), so that 10^5 entries with the same fault count
+    as one reason: ``"invalid: grasp 'g7' / entry 7, field 'hand_pose': wrong shape (44,),
+    expected (45,)"`` -> ``"hand_pose: wrong shape (N,), expected (N,)"``."""
+    text = str(reason or "")
+    prefix = ""
+    if text.startswith("invalid: "):
+        text = text[len("invalid: ") :]
+    elif text.startswith("error: "):
+        prefix, text = "error: ", text[len("error: ") :]
+    m = _HEAD.match(text)
+    field = m.group("field") if m else None
+    rest = text[m.end() :] if m else text
+    rest = rest.split("; ", 1)[0]  # the fault, not the advice after it
+    rest = _NUMBER.sub("N", _QUOTED.sub("…", rest)).strip()
+    if len(rest) > 100:
+        rest = rest[:99] + "…"
+    return f"{prefix}{field}: {rest}" if field else f"{prefix}{rest}"
+
 
 #: Normal quantile of a two-sided 95 % interval.
 _Z95 = 1.959963984540054
@@ -112,6 +148,29 @@ def _median(values: Iterable[Any]) -> float | None:
     return float(np.median(finite)) if finite else None
 
 
+def _by_reason(listing: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    groups: dict[tuple[str, str], list] = defaultdict(list)
+    for r in listing:
+        groups[(reason_kind(r["reason"]), str(r["status"]))].append(r)
+    ordered = sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0]))
+    out = []
+    for (kind, status), rows in ordered[:_REASONS]:
+        examples = [{k: r[k] for k in ("entry", "id", "reason")} for r in rows[:_EXAMPLES]]
+        out.append({"reason": kind, "status": status, "count": len(rows), "examples": examples})
+    rest = [r for _, rows in ordered[_REASONS:] for r in rows]
+    if rest:
+        examples = [{k: r[k] for k in ("entry", "id", "reason")} for r in rest[:_EXAMPLES]]
+        out.append(
+            {
+                "reason": f"{len(ordered) - _REASONS} other reasons",
+                "status": "mixed",
+                "count": len(rest),
+                "examples": examples,
+            }
+        )
+    return out
+
+
 def summarize(
     records: Iterable[Mapping[str, Any]],
     *,
@@ -141,8 +200,10 @@ def summarize(
         (mean and median over episodes), ``metrics`` (mean and
         median of each of :data:`METRICS` over grasps), ``hand`` ("mano", "shadow" or
         "both"), ``hands``, ``by_hand`` (the same block per hand), ``policy``, ``protocol``,
-        ``seed``, ``trials``, ``n_grasps``, ``rejected`` / ``errors`` (counts) and
-        ``not_scored`` (their entries, reasons).
+        ``seed``, ``trials``, ``n_grasps``, ``rejected`` / ``errors`` (counts),
+        ``not_scored`` (the first :data:`NOT_SCORED_LISTED` of their entries, with reasons),
+        ``not_scored_total`` and ``not_scored_by_reason`` (a list of {reason, status,
+        count, examples}: every not-scored entry counted under its :func:`reason_kind`).
     """
     hands = list(hands)
     mine = [
@@ -182,7 +243,10 @@ def summarize(
             listing.append(
                 {"entry": r["entry"], "id": r["id"], "status": r["status"], "reason": r["failure"]}
             )
-    summary["not_scored"] = listing
+    # A few listed in full; all of them counted by reason (10^5 bad entries stay small).
+    summary["not_scored"] = listing[:NOT_SCORED_LISTED]
+    summary["not_scored_total"] = len(listing)
+    summary["not_scored_by_reason"] = _by_reason(listing)
     if extra:
         summary.update(extra)
     return summary

@@ -107,11 +107,28 @@ class _LogRoute(NamedTuple):
     previous: tuple[tuple[bool, int], ...]  # (propagate, level) of each logger before
 
 
+class _LogFile(logging.FileHandler):
+    """A log file that never disturbs the run: a write that fails (a full disk, a
+    read-only folder) drops the message instead of printing a traceback."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            super().emit(record)  # opens the file on the first message
+        except OSError:
+            pass
+
+    def handleError(self, record: logging.LogRecord) -> None:
+        pass
+
+
 def configure_logging(log_path: str | None) -> _LogRoute | None:
-    """Send MuJoCo warnings and scoring tracebacks to ``log_path`` (not the terminal)."""
+    """Send MuJoCo warnings and scoring tracebacks to ``log_path`` (not the terminal).
+
+    The file is opened on the first message; if it cannot be written the messages are
+    dropped (the results matter, the log is a help)."""
     if log_path is None:
         return None
-    handler = logging.FileHandler(log_path, encoding="utf-8")
+    handler = _LogFile(log_path, encoding="utf-8", delay=True)
     handler.setFormatter(logging.Formatter("%(asctime)s %(process)d %(name)s: %(message)s"))
     previous = []
     for name in _LOGGERS:
@@ -248,6 +265,10 @@ class Worker:
             "seconds": time.perf_counter() - start,
             "reference_residual_m": result.reference_residual_m,
             "formation_error_m": result.formation_error_m,
+            "failure_phase": result.failure_phase,
+            "failure_s": result.failure_s,
+            "contacts_at_release": _listed(result.contacts_at_release),
+            "contacts_lost": _listed(result.contacts_lost),
         }
         if metrics is not None:
             record.update(metrics._asdict())
@@ -268,6 +289,10 @@ def _close(slot: _Slot) -> None:
     slot.env.close()
     if slot.given is not None and slot.given.env is not slot.env.unwrapped:
         slot.given.env.close()
+
+
+def _listed(digits) -> list[str] | None:
+    return None if digits is None else list(digits)
 
 
 def _message(exc: BaseException) -> str:
