@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from semgrasp_env import objects
+from semgrasp_env._headless import launch_viewer
 from semgrasp_env.envs.hands import HandReference, LiftHand
 from semgrasp_env.envs.mujoco_warnings import install_warning_handler
 from semgrasp_env.envs.observation import observation_layout
@@ -36,6 +37,12 @@ from semgrasp_env.envs.placement import lowest_geom_z, palm_down_rotation
 from semgrasp_env.envs.protocol import Protocol, Schedule
 from semgrasp_env.envs.scene import LiftScene, build_scene
 from semgrasp_env.envs.success import LiftVerdict, judge_lift
+from semgrasp_env.envs.validation import (
+    check_action,
+    check_kwargs,
+    check_reset_options,
+    reset_needed,
+)
 from semgrasp_env.errors import SemGraspError
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.grasp_io import load_grasps
@@ -137,6 +144,7 @@ class LiftEnv(gym.Env, EzPickle):
         slide_weight: float = 2.0,
         success_weight: float = 50.0,
     ) -> None:
+        check_kwargs(locals())  # every argument's type and range (validation.py)
         EzPickle.__init__(
             self,
             grasps,
@@ -294,6 +302,7 @@ class LiftEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        options = check_reset_options(options, len(self.grasps))
         super().reset(seed=seed)
         options = options or {}
         if "grasp_index" in options:
@@ -389,6 +398,9 @@ class LiftEnv(gym.Env, EzPickle):
         self._ctrl_hi = np.clip(self._ctrl_targets + self._scale, lo, hi)
 
     def step(self, action):
+        if not hasattr(self, "_step_count"):
+            raise reset_needed(self)
+        action = check_action(action, self.action_space.shape)
         scene, m, d = self._scene, self._scene.model, self._scene.data
         self._step_count += 1
         k = min(self._step_count, self.max_steps)  # stepping past the end holds the last
@@ -571,9 +583,7 @@ class LiftEnv(gym.Env, EzPickle):
             return self._renderer.render()
         if self.render_mode == "human":
             if self._viewer is None:
-                from mujoco import viewer
-
-                self._viewer = viewer.launch_passive(self.model, self.data)
+                self._viewer = launch_viewer(self.model, self.data)  # checks the display
             self._viewer.sync()
         return None
 

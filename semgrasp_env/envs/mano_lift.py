@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from semgrasp_env.envs.hands import LiftHand, ManoLiftHand
 from semgrasp_env.envs.lift_env import LiftEnv
+from semgrasp_env.envs.validation import check_kwargs
 from semgrasp_env.mano.model import ManoHandConfig
 
 __all__ = ["MANOLiftEnv"]
@@ -23,6 +24,7 @@ class MANOLiftEnv(LiftEnv):
     """
 
     def __init__(self, grasps=None, *, hand_config: ManoHandConfig | None = None, **kwargs):
+        check_kwargs(locals())  # hand_config; LiftEnv checks the rest
         self._hand_config = hand_config
         super().__init__(grasps, **kwargs)
         self._ezpickle_kwargs["hand_config"] = hand_config

@@ -6,6 +6,7 @@ import os
 
 from semgrasp_env.envs.hands import LiftHand, ShadowLiftHand
 from semgrasp_env.envs.lift_env import LiftEnv
+from semgrasp_env.envs.validation import check_kwargs
 
 __all__ = ["ShadowLiftEnv"]
 
@@ -40,6 +41,7 @@ class ShadowLiftEnv(LiftEnv):
         torsional_friction: float | None = 0.01,
         **kwargs,
     ) -> None:
+        check_kwargs(locals())  # fits and the grip settings; LiftEnv checks the rest
         self._fits_path = fits
         self._grip = {
             "finger_kp": finger_kp,
