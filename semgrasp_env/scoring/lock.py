@@ -51,7 +51,7 @@ class FolderLockedError(ResultsError):
 def _describe(holder: dict[str, Any]) -> str:
     if not holder:
         return "a process that has not written its name yet"
-    parts = [f"pid {holder.get('pid', '?')}", f"on {holder.get('host', '?')}"]
+    parts = [f"pid {holder.get('pid', '?')} on {holder.get('host', '?')}"]
     if holder.get("started"):
         parts.append(f"started {holder['started']}")
     text = ", ".join(parts)

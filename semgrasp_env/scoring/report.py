@@ -44,6 +44,7 @@ __all__ = [
     "instruction_facets",
     "plot_all",
     "preload",
+    "slide_axis_end",
     "write_grasp_table",
     "write_report",
 ]
@@ -169,6 +170,14 @@ def _hist(ax, values: np.ndarray, *, colour: str, label: str | None = None, bins
     return ""
 
 
+def slide_axis_end(slides_cm: Sequence[float], limit_cm: float) -> float:
+    """Where the slide histogram's axis ends (cm): just past the largest slide (15 %), at
+    least a quarter past the limit so the limit line shows, at most 3x the limit."""
+    v = _finite(slides_cm)
+    largest = float(v.max()) if len(v) else limit_cm
+    return min(max(1.15 * largest, 1.25 * limit_cm), 3 * limit_cm)
+
+
 def plot_max_slide(
     records: Sequence[Mapping[str, Any]], path: Path, threshold_m: float = 0.04
 ) -> None:
@@ -181,7 +190,7 @@ def plot_max_slide(
     limit = 100 * threshold_m
     slides = _finite(100 * (r["max_slide_m"] or 0) for r in rows)
     largest = float(slides.max()) if len(slides) else limit
-    top = min(max(1.15 * largest, 1.25 * limit), 3 * limit)
+    top = slide_axis_end(slides, limit)
     bins = np.linspace(0, top, 31)
     fig = _figure(7, 0.6 + 2.6 * len(hands))
     axes = np.atleast_1d(fig.subplots(len(hands), 1, sharex=True, squeeze=False)[:, 0])
@@ -257,9 +266,9 @@ def plot_physical_metrics(records: Sequence[Mapping[str, Any]], path: Path) -> N
                     ax.axvline(float(np.mean(v)), color="black", ls="--", lw=1)
                     title = f"{hand}: mean {np.mean(v):.2f} (n = {len(v)})"
                     ax.set_title(f"{title}; {note}" if note else title, fontsize=9)
+                    ax.yaxis.set_major_locator(_integer_ticks())
                 else:
                     _no_data(ax, f"{len(given)} value(s), none finite")
-                ax.yaxis.set_major_locator(_integer_ticks())
             ax.set_xlabel(labels[m])
         row[0].set_ylabel(f"{hand}: grasps" if len(hands) > 1 else "grasps")
     fig.savefig(path)

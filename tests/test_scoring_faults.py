@@ -1,0 +1,270 @@
+"""Faults of `semgrasp-env score` with real processes (issue 19): two runs on one folder,
+kill -9 of a worker and of the main process, Ctrl-C on a large run and to the process
+group, retries of error lines. Every process a test starts is killed at its end."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from scoring_grasps import can_grasps
+
+from semgrasp_env.cli import main
+from semgrasp_env.grasp_io import save_grasps
+from semgrasp_env.scoring.results import MAX_ATTEMPTS
+
+
+class _Procs:
+    """Processes started by a test; whatever is still alive at its end is killed."""
+
+    def __init__(self) -> None:
+        self.started: list[subprocess.Popen] = []
+        self.pids: set[int] = set()
+
+    def score(self, grasps: Path, out: Path, *extra: str, **popen) -> subprocess.Popen:
+        cmd = [sys.executable, "-m", "semgrasp_env", "score", str(grasps), "--out", str(out)]
+        cmd += ["--pictures", "0", "--quiet", "--no-metrics", *extra]
+        p = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen
+        )
+        self.started.append(p)
+        return p
+
+    def cleanup(self) -> None:
+        for p in self.started:
+            self.pids |= set(_descendants(p.pid))
+            if p.poll() is None:
+                p.kill()
+                p.communicate(timeout=30)
+        for pid in self.pids:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+
+@pytest.fixture
+def procs():
+    tracker = _Procs()
+    yield tracker
+    tracker.cleanup()
+
+
+def _children(pid: int) -> list[int]:
+    kids = []
+    try:
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            kids += [int(k) for k in (task / "children").read_text().split()]
+    except (FileNotFoundError, ProcessLookupError):
+        pass
+    return kids
+
+
+def _descendants(pid: int) -> list[int]:
+    out = []
+    for kid in _children(pid):
+        out += [kid, *_descendants(kid)]
+    return out
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except (FileNotFoundError, ProcessLookupError):
+        return ""
+
+
+def _workers(pid: int) -> list[int]:
+    return [k for k in _children(pid) if "spawn_main" in _cmdline(k)]
+
+
+def _tracker(pid: int) -> list[int]:
+    return [k for k in _children(pid) if "resource_tracker" in _cmdline(k)]
+
+
+def _running(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")
+
+
+def _wait(condition, timeout: float, what: str, proc: subprocess.Popen | None = None) -> None:
+    end = time.monotonic() + timeout
+    while not condition():
+        if proc is not None and proc.poll() is not None:
+            _, err = proc.communicate()
+            raise AssertionError(f"exited {proc.returncode} before {what}: {err[-2000:]}")
+        if time.monotonic() > end:
+            raise AssertionError(f"not within {timeout} s: {what}")
+        time.sleep(0.02)
+
+
+def _lines(out: Path) -> list[dict]:
+    path = out / "results.jsonl"
+    if not path.exists():
+        return []
+    data = path.read_text()
+    assert data.endswith("\n") or not data
+    return [json.loads(x) for x in data.splitlines()]
+
+
+def _n_lines(out: Path) -> int:
+    path = out / "results.jsonl"
+    return path.read_bytes().count(b"\n") if path.exists() else 0
+
+
+def _keys(rows):
+    return [(r["id"], r["hand"], r["trial"]) for r in rows]
+
+
+def _grasp_file(tmp_path: Path, n: int) -> Path:
+    path = tmp_path / f"grasps{n}.npz"
+    save_grasps(path, can_grasps(n))
+    return path
+
+
+def test_two_runs_on_one_folder_the_second_names_the_first_and_exits_2(tmp_path, procs):
+    grasps = _grasp_file(tmp_path, 3)
+    out = tmp_path / "out"
+    a = procs.score(grasps, out, "--workers", "1")
+    b = procs.score(grasps, out, "--workers", "1")
+    results = {p.pid: (p, *p.communicate(timeout=180)) for p in (a, b)}
+    codes = sorted(p.returncode for p, _, _ in results.values())
+    assert codes == [0, 2], [(p.returncode, err[-500:]) for p, _, err in results.values()]
+    winner = next(p for p, _, _ in results.values() if p.returncode == 0)
+    _, _, err = next(r for r in results.values() if r[0].returncode == 2)
+    assert "is in use by another scoring run" in err and "Traceback" not in err
+    assert f"pid {winner.pid} on {socket.gethostname()}, started " in err
+    assert len(err.strip().splitlines()) == 1
+    rows = _lines(out)
+    assert len(rows) == 3 and len(set(_keys(rows))) == 3  # not every result twice
+
+    # A lock left by a run that is gone (here: a pid that has exited) is taken over.
+    gone = subprocess.Popen(["true"])
+    gone.wait()
+    holder = {"pid": gone.pid, "host": socket.gethostname(), "started": "2020-01-01T00:00:00"}
+    (out / "run.lock").write_text(json.dumps(holder))
+    c = procs.score(grasps, out, "--workers", "1")
+    _, err = c.communicate(timeout=180)
+    assert c.returncode == 0, err
+    assert f"took over the folder from a run that is gone (pid {gone.pid}" in err
+    assert len(_lines(out)) == 3
+
+
+def test_kill9_of_a_worker_costs_one_item_and_a_rerun_retries_it(tmp_path, procs):
+    n = 10
+    grasps = _grasp_file(tmp_path, n)
+    out = tmp_path / "out"
+    p = procs.score(grasps, out, "--workers", "2")
+    _wait(lambda: _n_lines(out) >= 1, 120, "a first result", p)
+    victim = _workers(p.pid)[0]
+    os.kill(victim, signal.SIGKILL)
+    _, err = p.communicate(timeout=180)
+    assert p.returncode == 1, err  # scored, but one item hit an error
+    rows = _lines(out)
+    assert len(rows) == n and len(set(_keys(rows))) == n
+    errors = [r for r in rows if r["status"] == "error"]
+    assert len(errors) == 1, [r["failure"] for r in errors]
+    assert "worker process died while scoring it (killed by SIGKILL)" in errors[0]["failure"]
+    assert errors[0]["attempts"] == 1
+
+    # The rerun retries the error line: one line per grasp, the retry in place of it.
+    again = procs.score(grasps, out, "--workers", "1")
+    _, err = again.communicate(timeout=180)
+    assert again.returncode == 0, err
+    rows = _lines(out)
+    assert len(rows) == n and len(set(_keys(rows))) == n
+    retried = next(r for r in rows if r["id"] == errors[0]["id"])
+    assert retried["status"] == "scored" and retried["attempts"] == 2
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["n"] == n and summary["errors"] == 0 and summary["episodes_run"] == 1
+
+
+def test_kill9_of_the_main_process_during_startup_takes_its_workers_along(tmp_path, procs):
+    grasps = _grasp_file(tmp_path, 4)
+    p = procs.score(grasps, tmp_path / "out", "--workers", "2")
+    _wait(lambda: len(_workers(p.pid)) == 2, 60, "two workers started", p)
+    workers, tracker = _workers(p.pid), _tracker(p.pid)
+    procs.pids |= {*workers, *tracker}
+    os.kill(p.pid, signal.SIGKILL)  # the workers are still importing
+    p.communicate(timeout=30)
+    start = time.monotonic()
+    _wait(lambda: not any(_running(w) for w in workers), 10, "the workers exit")
+    _wait(lambda: not any(_running(t) for t in tracker), 10, "the resource tracker exits")
+    assert time.monotonic() - start < 10
+
+
+def test_ctrl_c_on_a_large_run_exits_at_once_and_keeps_what_was_done(tmp_path, procs):
+    base = can_grasps(6)
+    grasps = tmp_path / "big.npz"
+    save_grasps(grasps, [dataclasses.replace(base[i % 6], id=f"g{i}") for i in range(12000)])
+    out = tmp_path / "out"
+    p = procs.score(grasps, out, "--workers", "2")
+    _wait(lambda: _n_lines(out) >= 2, 180, "first results", p)
+    workers = _workers(p.pid)
+    procs.pids |= set(workers)
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    took = time.monotonic() - sent
+    assert p.returncode == 130, err
+    assert took < 10, f"{took:.1f} s to exit after Ctrl-C"
+    assert "interrupted" in err and "Traceback" not in err
+    rows = _lines(out)
+    assert len(rows) >= 2 and len(set(_keys(rows))) == len(rows)
+    _wait(lambda: not any(_running(w) for w in workers), 10, "the workers exit")
+
+
+def test_ctrl_c_to_the_process_group_while_workers_start(tmp_path, procs):
+    """The terminal sends SIGINT to every process of the group: workers still importing
+    must not print KeyboardInterrupt tracebacks; the run exits 130."""
+    grasps = _grasp_file(tmp_path, 4)
+    p = procs.score(grasps, tmp_path / "out", "--workers", "2", start_new_session=True)
+    _wait(lambda: len(_workers(p.pid)) >= 1, 60, "a worker started", p)
+    workers = _workers(p.pid)
+    procs.pids |= set(workers)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert err.strip().splitlines() == ["semgrasp-env score: interrupted"]
+    _wait(lambda: not any(_running(w) for w in workers), 10, "the workers exit")
+
+
+def test_error_lines_are_retried_up_to_the_cap_then_named(tmp_path, monkeypatch, capsys):
+    import semgrasp_env.scoring.worker as worker
+
+    real = worker.run_episode
+
+    def flaky(env, policy, index, seed, **kw):
+        if env.unwrapped.grasps[index].id == "can1":
+            raise RuntimeError("solver exploded")
+        return real(env, policy, index, seed, **kw)
+
+    monkeypatch.setattr(worker, "run_episode", flaky)
+    grasps = _grasp_file(tmp_path, 2)
+    out = tmp_path / "out"
+    argv = ["score", str(grasps), "--out", str(out), "--workers", "1", "--quiet"]
+    argv += ["--pictures", "0", "--no-metrics"]
+    for attempt in range(1, MAX_ATTEMPTS + 2):
+        assert main(argv) == 1
+        rows = _lines(out)
+        assert len(rows) == 2  # one line per grasp, whatever the attempts
+        bad = next(r for r in rows if r["id"] == "can1")
+        assert bad["status"] == "error" and bad["attempts"] == min(attempt, MAX_ATTEMPTS)
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["episodes_run"] == (2 if attempt == 1 else int(attempt <= MAX_ATTEMPTS))
+    assert summary["not_retried"] == 1 and summary["errors"] == 1
+    text = capsys.readouterr().out
+    assert f"1 episode(s) ended in an error {MAX_ATTEMPTS} times and are no longer retried" in text
+    assert "no longer retried by a rerun" in (out / "report.md").read_text()
