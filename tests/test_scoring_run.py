@@ -241,7 +241,7 @@ def test_exit_codes_are_documented(capsys):
     text = capsys.readouterr().out
     for code, meaning in EXIT_CODES.items():
         assert f"{code}" in text and meaning.split()[0] in text
-    readme = (REPO / "README.md").read_text()
+    readme = (REPO / "docs" / "scoring.md").read_text()  # the exit codes moved from the README
     assert "semgrasp-env score" in readme and "130" in readme
 
 
