@@ -10,7 +10,7 @@ LOCK := requirements/lock.txt
 LATEST := .venv-latest
 PYTEST := -m pytest -p no:cacheprovider
 
-.PHONY: install test test-latest lock demo lint format clean
+.PHONY: install test test-latest lock demo docs lint format clean
 
 install: $(STAMP)
 
@@ -23,7 +23,8 @@ $(STAMP): pyproject.toml setup.py $(LOCK)
 	touch $(STAMP)
 
 # Needs: Python >= 3.10; for the rendering tests an OpenGL backend (Debian's libosmesa6
-# with MUJOCO_GL=osmesa, or EGL); without one they skip with the reason.
+# with MUJOCO_GL=osmesa, or EGL; unset, the package picks osmesa where libOSMesa is, else
+# egl); without a working one they skip with the reason (tests/conftest.py, needs_gl).
 # Tool caches stay out of the repository (ours go to the XDG cache dir).
 test: install
 	$(BIN)/ruff check --no-cache .
@@ -36,7 +37,7 @@ test: install
 test-latest:
 	test -x $(LATEST)/bin/python || $(PYTHON) -m venv $(LATEST)
 	$(LATEST)/bin/python -c "import torch" 2>/dev/null || $(LATEST)/bin/python -m pip install -q torch==2.13.0
-	$(LATEST)/bin/python -m pip install -q -c requirements/torch.txt --upgrade --upgrade-strategy eager -e ".[dev]"
+	$(LATEST)/bin/python -m pip install -q -c requirements/torch.txt --upgrade --upgrade-strategy eager -e ".[dev,docs]"
 	$(LATEST)/bin/python requirements/drift.py $(LOCK)
 	$(LATEST)/bin/python $(PYTEST) || { echo "make test-latest: the suite fails with the newest allowed versions (listed above as differing from $(LOCK)); pin or fix them" >&2; exit 1; }
 
@@ -48,6 +49,17 @@ lock:
 demo: install
 	$(BIN)/semgrasp-env demo
 
+# The documentation site (mkdocs-material + mkdocstrings) into site/: a strict build, so a
+# broken internal link or anchor, or a docstring mkdocstrings cannot read, fails it.
+# Offline: no plugin fetches anything.
+DOCS_STAMP := $(VENV)/.docs-installed
+$(DOCS_STAMP): $(STAMP) pyproject.toml $(LOCK)
+	$(BIN)/python -m pip install -q -c $(LOCK) -e ".[dev,docs]"
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+
 lint: install
 	$(BIN)/ruff check --no-cache .
 	$(BIN)/ruff format --no-cache --check .
@@ -57,4 +69,4 @@ format: install
 	$(BIN)/ruff format .
 
 clean:
-	rm -rf $(VENV) $(LATEST) build dist *.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(LATEST) build dist site *.egg-info .pytest_cache .ruff_cache
