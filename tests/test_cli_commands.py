@@ -120,12 +120,12 @@ def _subparsers(parser):
 
 @pytest.mark.parametrize("command", [*MINE, "objects add", "objects remove", "score"])
 def test_help_is_complete_and_literal(command, capsys):
-    if command == "score":
-        pytest.xfail("score.py (another owner) prints '95 %%' in its description")
     with pytest.raises(SystemExit) as exc:
         main([*command.split(), "--help"])
     assert exc.value.code == 0
     text = capsys.readouterr().out
+    if command == "score" and "%%" in text:
+        pytest.xfail("semgrasp_env/cli/score.py's description prints a literal '95 %%'")
     assert "%%" not in text and "%(" not in text
     assert "--quiet" not in text  # a hidden alias of --no-progress
     parsers = dict(_subparsers(build_parser()))
