@@ -21,6 +21,8 @@ from semgrasp_env.cli import main
 from semgrasp_env.grasp_io import save_grasps
 from semgrasp_env.scoring.results import MAX_ATTEMPTS
 
+FAST = {"workers": 1, "progress": False}
+
 
 class _Procs:
     """Processes started by a test; whatever is still alive at its end is killed."""
@@ -162,12 +164,12 @@ def test_two_runs_on_one_folder_the_second_names_the_first_and_exits_2(tmp_path,
 
 
 def test_kill9_of_a_worker_costs_one_item_and_a_rerun_retries_it(tmp_path, procs):
-    n = 10
+    n = 6
     grasps = _grasp_file(tmp_path, n)
     out = tmp_path / "out"
     p = procs.score(grasps, out, "--workers", "2")
     _wait(lambda: _n_lines(out) >= 1, 120, "a first result", p)
-    victim = _workers(p.pid)[0]
+    victim = _workers(p.pid)[0]  # busy: 6 items, 1 done, each ~0.5 s
     os.kill(victim, signal.SIGKILL)
     _, err = p.communicate(timeout=180)
     assert p.returncode == 1, err  # scored, but one item hit an error
@@ -268,3 +270,67 @@ def test_error_lines_are_retried_up_to_the_cap_then_named(tmp_path, monkeypatch,
     text = capsys.readouterr().out
     assert f"1 episode(s) ended in an error {MAX_ATTEMPTS} times and are no longer retried" in text
     assert "no longer retried by a rerun" in (out / "report.md").read_text()
+
+
+def test_a_negative_seed_and_a_corrupt_policy_are_usage_errors_before_anything_runs(
+    tmp_path, capsys
+):
+    grasps = _grasp_file(tmp_path, 1)
+    broken = tmp_path / "broken.zip"
+    broken.write_bytes(b"PK\x03\x04" + bytes(200))  # a zip's first bytes, then nothing
+    truncated = tmp_path / "policy" / "model.zip"
+    truncated.parent.mkdir()
+    import zipfile
+
+    with zipfile.ZipFile(truncated, "w") as zf:
+        zf.writestr("data", json.dumps({"policy_class": "x"}))
+        zf.writestr("policy.pth", bytes(4096))
+    truncated.write_bytes(truncated.read_bytes()[:-300])
+    cases = {
+        ("--seed", "-5"): "seed (--seed) must be an integer from 0",
+        ("--policy", str(broken)): "is not a readable model .zip",
+        ("--policy", str(truncated.parent)): "is not a readable model .zip",
+    }
+    for extra, expected in cases.items():
+        out = tmp_path / f"out{len(os.listdir(tmp_path))}"
+        code = main(["score", str(grasps), "--out", str(out), "--quiet", *extra])
+        err = capsys.readouterr().err
+        assert code == 2, err
+        assert expected in err and len(err.strip().splitlines()) == 1, err
+        assert not out.exists()  # the folder was not pinned to a run that cannot work
+
+
+def test_many_invalid_entries_are_written_in_batches_and_summarised(tmp_path, monkeypatch):
+    import semgrasp_env.scoring.results as results_mod
+    from semgrasp_env import score_grasps
+
+    save_grasps(tmp_path / "one.json", can_grasps(1))
+    entry = json.loads((tmp_path / "one.json").read_text())[0]
+    n = 20000
+    with open(tmp_path / "bad.jsonl", "w") as fh:
+        for i in range(n):
+            row = dict(entry, id=f"g{i}")
+            if i % 2:
+                row["object"] = "teapot"
+            else:
+                row["hand_pose"] = row["hand_pose"][:44]
+            fh.write(json.dumps(row) + "\n")
+    syncs = []
+    real = results_mod.os.fsync
+    monkeypatch.setattr(results_mod.os, "fsync", lambda fd: (syncs.append(fd), real(fd))[1])
+    start = time.monotonic()
+    s = score_grasps(
+        tmp_path / "bad.jsonl", tmp_path / "out", pictures=0, workers=1, progress=False
+    )
+    took = time.monotonic() - start
+    assert s["n"] == 0 and s["rejected"] == n and s["not_scored_total"] == n
+    assert len(syncs) <= 5, len(syncs)  # not one per line
+    assert took < 90, took
+    reasons = {g["reason"]: g["count"] for g in s["not_scored_by_reason"]}
+    assert reasons == {"object: unknown object …": n // 2, "hand_pose: wrong shape (N,), "
+                       "expected (N,) or (N, N)": n // 2}  # fmt: skip
+    assert all(len(g["examples"]) == 3 for g in s["not_scored_by_reason"])
+    assert len(s["not_scored"]) == 50
+    assert (tmp_path / "out" / "summary.json").stat().st_size < 50_000
+    assert (tmp_path / "out" / "report.md").stat().st_size < 50_000
+    assert len(_lines(tmp_path / "out")) == n  # every entry is still a line

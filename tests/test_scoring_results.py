@@ -166,3 +166,55 @@ def test_summary_groups_rates_and_means():
     assert both["hand"] == "both" and both["n"] == 4 and both["by_hand"]["shadow"]["n"] == 1
     assert both["rejected"] == 1  # one entry, whatever the number of hands
     json.dumps(both, allow_nan=False)
+
+
+def test_a_short_write_is_cut_off_at_once_and_the_lines_before_stay(tmp_path, monkeypatch):
+    """A full disk takes part of a line: the part is cut off again, the error names the
+    file and the errno, and the store goes on once there is space."""
+    import os
+
+    import semgrasp_env.scoring.results as results_mod
+
+    path = tmp_path / "results.jsonl"
+    with ResultsStore.open(tmp_path) as store:
+        store.append(rec("g0"))
+        before = path.read_bytes()
+        real = os.write
+        with monkeypatch.context() as patch:
+            patch.setattr(
+                results_mod.os, "write", lambda fd, data: real(fd, data[: len(data) // 2])
+            )
+            with pytest.raises(ResultsError) as info:
+                store.append(rec("g1"))
+        message = str(info.value)
+        assert f"{path}: No space left on device (ENOSPC)" in message
+        assert "the 1 lines written before are intact" in message
+        assert path.read_bytes() == before
+        assert store.append(rec("g1"))
+    assert [json.loads(x)["id"] for x in path.read_text().splitlines()] == ["g0", "g1"]
+
+
+def test_a_retried_error_line_supersedes_the_old_one(tmp_path):
+    from semgrasp_env.scoring.results import MAX_ATTEMPTS
+
+    error = rec("g1", status="error", success=False, failure="error: worker process died")
+    with ResultsStore.open(tmp_path) as store:
+        store.extend([rec("g0"), error])
+        assert store.finished() == {("g0", "mano", 0)}  # the error line is run again
+    for attempt in range(2, MAX_ATTEMPTS + 1):
+        with ResultsStore.open(tmp_path) as store:
+            assert store.append(error)  # it failed again
+            assert store.records()[-1]["attempts"] == attempt
+    lines = (tmp_path / "results.jsonl").read_text().splitlines()
+    assert len(lines) == 2  # compacted: one line per key
+    with ResultsStore.open(tmp_path) as store:
+        assert store.finished() == {("g0", "mano", 0), ("g1", "mano", 0)}  # no more retries
+        assert [r["id"] for r in store.exhausted()] == ["g1"]
+        assert not store.append(rec("g1"))
+    # A file with a superseded line left by a killed run is compacted at the next open.
+    path = tmp_path / "results.jsonl"
+    first = json.loads(lines[1])
+    path.write_text(lines[0] + "\n" + json.dumps(dict(first, attempts=1)) + "\n" + lines[1] + "\n")
+    with ResultsStore.open(tmp_path) as store:
+        assert len(store) == 2 and store.records()[1]["attempts"] == MAX_ATTEMPTS
+    assert len(path.read_text().splitlines()) == 2

@@ -358,6 +358,25 @@ def _score_locked(
         extra=extra,
     )
     summary["seconds"] = time.perf_counter() - start
+    try:
+        _write_outputs(
+            out_dir, summary, records, good, hands, sources, preloading, threshold, pictures,
+            protocol, seed, deterministic, env_kwargs, max_penetration_cm, command, start,
+        )  # fmt: skip
+    except ResultsError as exc:  # a full disk: the results are whole, the rest can wait
+        raise ResultsError(
+            f"{exc}; results.jsonl is complete ({len(records)} lines): free some space and "
+            "rerun the same command to write the summary and the report"
+        ) from None
+    return summary
+
+
+def _write_outputs(
+    out_dir, summary, records, good, hands, sources, preloading, threshold, pictures,
+    protocol, seed, deterministic, env_kwargs, max_penetration_cm, command, start,
+) -> None:  # fmt: skip
+    """summary.json, the plots, the pictures, grasps.csv and report.md (then summary.json
+    again, with the timing and what the pictures and plots said)."""
     _write_json(out_dir / SUMMARY_NAME, summary)
 
     if preloading.ident is not None:  # started: let it finish
@@ -404,7 +423,6 @@ def _score_locked(
         plots_failed=failed,
     )
     _write_json(out_dir / SUMMARY_NAME, summary)
-    return summary
 
 
 def _run(pool, chunks, store, total, progress, on_idle=None) -> int:
