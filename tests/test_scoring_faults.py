@@ -211,7 +211,9 @@ def test_ctrl_c_on_a_large_run_exits_at_once_and_keeps_what_was_done(tmp_path, p
     grasps = tmp_path / "big.npz"
     save_grasps(grasps, [dataclasses.replace(base[i % 6], id=f"g{i}") for i in range(12000)])
     out = tmp_path / "out"
-    p = procs.score(grasps, out, "--workers", "2")
+    # 36,000 items: the chunks not yet taken (~190 KB) overfilled the task queue's pipe,
+    # whose feeder thread then blocked the exit forever.
+    p = procs.score(grasps, out, "--workers", "2", "--trials", "3")
     _wait(lambda: _n_lines(out) >= 2, 180, "first results", p)
     workers = _workers(p.pid)
     procs.pids |= set(workers)

@@ -315,8 +315,16 @@ def _run_processes(
             h = by_conn.get(obj) or by_sentinel.get(obj)
             if h not in live:
                 continue
+            # Messages first: a worker that sent records and then died has them in its
+            # pipe still (its sentinel may be ready before they are read).
+            try:
+                pending = h.conn.poll(0)
+            except (EOFError, OSError):
+                pending = False
+            if not pending and obj in by_conn:
+                continue
             message = None
-            if obj in by_conn:
+            if pending:
                 try:
                     message = h.conn.recv()
                 except (EOFError, OSError):
