@@ -11,7 +11,7 @@ one waits for.
 
 Faults:
 
-- Ctrl-C: workers ignore SIGINT (they are started with it blocked, so even one still
+- Ctrl-C: workers ignore SIGINT (they are started with it ignored, so even one still
   importing never prints a KeyboardInterrupt); the caller stops them.
 - The caller dies (``kill -9``): each worker gets SIGKILL from the kernel at once
   (Linux ``PR_SET_PDEATHSIG``; elsewhere its pipe's end tells it at the next message),
@@ -109,16 +109,21 @@ class WorkerPool:
         return self
 
     def _start(self) -> _Handle:
-        """Start one worker process, with SIGINT blocked until it ignores it."""
+        """Start one worker process, ignoring SIGINT from its first instruction.
+
+        The job is not an argument of the process (``spawn`` would write it to the child
+        while the child imports, one worker after the other, and it may be megabytes): the
+        worker asks for it once imported ("hello"), so the workers import side by side.
+        """
         here, there = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(
             target=_worker_main,
-            args=(self.job, there, os.getpid()),
+            args=(there, os.getpid()),
             daemon=True,
             name=f"semgrasp-score-{len(self._handles)}",
         )
         try:
-            with _sigint_blocked():  # the child inherits the mask across exec
+            with _sigint_ignored():  # a disposition exec keeps (a blocked mask it does not)
                 proc.start()
         except BaseException:
             here.close()
@@ -188,15 +193,21 @@ class _Handle:
 
 
 @contextlib.contextmanager
-def _sigint_blocked():
-    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+def _sigint_ignored():
+    """SIGINT ignored while a child is forked and exec'd: the child starts with it ignored
+    (Python keeps an ignored SIGINT ignored), so a Ctrl-C to the process group never
+    interrupts a worker's imports. Only the main thread can change it; a Ctrl-C that lands
+    in these few milliseconds is lost."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        signal.signal(signal.SIGINT, old)
 
 
 def _run_here(job: Job, chunks: Sequence[Chunk]) -> Iterator[dict[str, Any]]:
@@ -226,11 +237,14 @@ def _die_with_parent(parent: int) -> None:
         os._exit(0)
 
 
-def _worker_main(job: Job, conn, parent: int) -> None:
+def _worker_main(conn, parent: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
-    if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     _die_with_parent(parent)
+    try:
+        conn.send(("hello", os.getpid()))
+        job = conn.recv()  # EOFError: the parent is gone
+    except (EOFError, OSError):
+        return
     configure_logging(job.log_path)
     worker = Worker(job)
     try:
@@ -270,10 +284,11 @@ def _run_processes(
 ) -> Iterator[dict[str, Any]]:
     """Hand out ``chunks`` to the workers of ``handles`` and yield their records.
 
-    A worker asks for a chunk ("ready", then "done" after each); it gets the next one, or
-    "stop". A worker that dies: its current item is an error record, the rest of its chunk
-    is handed out again, and ``restart`` (if given) starts a replacement, at most as many
-    times as there were workers.
+    A worker says "hello" once imported and gets the job; then it asks for a chunk
+    ("ready", then "done" after each) and gets the next one, or "stop". A worker that
+    dies: its current item is an error record, the rest of its chunk is handed out again,
+    and ``restart`` (if given) starts a replacement, at most as many times as there were
+    workers.
     """
     todo = deque(enumerate(chunks))
     next_cid = len(chunks)
@@ -363,7 +378,9 @@ def _run_processes(
                     live.append(restart())
                 continue
             kind = message[0]
-            if kind == "ready":
+            if kind == "hello":  # imported: now the job (it may be large)
+                h.send(job)
+            elif kind == "ready":
                 h.ready = True
                 hand_out(h)
             elif kind == "record":
