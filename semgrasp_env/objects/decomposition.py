@@ -7,12 +7,12 @@ Wei et al. 2022) with :class:`DecompositionConfig` and keeps the result in
 as loaded, before any ``scale``: CoACD normalises its input, so the hulls of a scaled mesh
 are the scaled hulls) and every parameter. A cached load takes a few milliseconds.
 
-Default parameters, measured on the 12 bundled objects with ``benchmarks/objects.py
---thresholds 0.02,0.03,0.05,0.08`` (caps 64 hulls x 128 vertices; means over the objects;
-IoU: exact volume IoU of the union of hulls with the solid; excess: hull volume outside the
-solid in % of its volume; dev95: 95th-percentile distance by which the collision surface
-stands out of the object's surface, worst object in brackets; CoACD seconds for all 12 on a
-loaded 2-core machine)::
+Threshold, measured on the 12 bundled objects with ``benchmarks/objects.py
+--thresholds 0.02,0.03,0.05,0.08`` under the previous settings (150 MCTS iterations; caps 64
+hulls x 128 vertices; means over the objects; IoU: exact volume IoU of the union of hulls
+with the solid; excess: hull volume outside the solid in % of its volume; dev95:
+95th-percentile distance by which the collision surface stands out of the object's surface,
+worst object in brackets; CoACD seconds for all 12 on a loaded 2-core machine)::
 
     threshold  hulls (mug/pitcher/bowl)  IoU mean (worst)  excess %  dev95 mm (worst)   CoACD s
     0.02       20.6  (55/63/64)          0.967 (0.782)     3.4       0.34 (2.40 bowl)   71
@@ -27,6 +27,46 @@ The bowl (a 5 mm curved shell) hits the 64-hull cap at every threshold up to 0.0
 pieces stand out of the shell by at most ~2.4 mm (p95). Single convex objects (ball, box,
 can, pen) are one or two hulls; the 128-vertex cap shrinks the ball by ~1.4 mm (p95).
 
+Real scanned meshes. On the 20 YCB meshes of D-Grasp (1,000-1,600 triangles, closed) the
+previous settings took 9 s to more than 15 minutes per mesh (master chef can 136 s, tomato
+soup can 923 s, mug 811 s; loaded machine). Two causes, found with CoACD's own log:
+
+1. 10 of the 20 have self-intersecting triangles (common in scans). CoACD's manifold check
+   then voxel-re-meshes them (``preprocess_mode="auto"``, resolution 50) into 14,000 to
+   108,000 triangles, and every cut and merge works on that. ``read_mesh`` already
+   guarantees a closed, edge-manifold, consistently wound surface, and CoACD cuts the
+   scan as it is: ``preprocess_mode="off"`` is now the default (the bundled meshes pass
+   CoACD's check, so for them nothing changes). Without the re-meshing the can takes 7 s
+   instead of 136 s and its IoU rises from 0.942 to 0.984.
+2. Surface noise. The threshold is relative (0.03 x half the largest extent, 1.3-1.7 mm
+   here), and the scans' dents exceed it, so CoACD cuts on until 85-200 pieces (a
+   synthetic can needs 2) and then merges them down to the 64-hull cap in O(pieces^2)
+   cost evaluations. Each cut costs ``mcts_iterations`` tree-search evaluations: 50
+   instead of 150 makes the mug's cuts 2.4x cheaper (62 -> 26 CPU s for ~190 pieces, union
+   IoU of those pieces 0.895 vs 0.898). Measured and not taken: Taubin smoothing (the tuna
+   can's pieces 97 -> 23, but it rounds the sharp bundled objects), threshold 0.05 (the
+   mug's pieces 189 -> 83 but their IoU 0.90 -> 0.83), 100 iterations (tomato can 52 CPU s
+   against 34 at 50), sampling resolution 1000 (-30 % on the cuts only).
+
+At 50 iterations the bundled set keeps its quality (IoU mean 0.954 vs 0.958, worst the bowl
+0.781 vs 0.780); the pitcher's union IoU moves with the iteration count (0.859 at 50, 0.924
+at 100, 0.908 at 150). The bundled ``hulls.npz`` were regenerated with
+``assets/objects/generate.py`` (their meta.json records the new parameters; meshes
+unchanged), rather than keeping old files valid through a versioned params scheme: the
+new iteration count changes the hulls, so old files could not stand for the new default.
+
+YCB figures at the new default (``benchmarks/objects.py --ycb``; the old default beside it,
+stopped after ``--old-time-limit``): see the README's Objects section. Thin walls stay hard
+for any setting: the YCB bowl is a 0.9 mm shell (volume/area), which 64 convex pieces cannot
+follow (union IoU ~0.36: each hull is a flat cap a few mm deep over a 1 mm wall); the mug's
+5 mm wall reaches 0.75 (the old default 0.65).
+
+Bounds: a mesh above :data:`MAX_FACES` triangles (``max_faces``) is simplified to that
+budget before CoACD (:func:`simplify_to_faces`; a 327,680-triangle sphere, more than 600 s
+of CoACD as it was, now takes ~5 s in all), and CoACD runs in a child process that is
+stopped after ``time_limit`` seconds (:data:`DEFAULT_TIME_LIMIT`) with a
+:class:`~semgrasp_env.errors.DecompositionError` naming the mesh and the settings to change.
+
 Caps: at most :data:`MAX_HULLS` hulls per object (CoACD merges the closest pieces beyond
 that) and :data:`MAX_HULL_VERTICES` vertices per hull (CoACD decimates each hull); both
 keep MuJoCo's convex collision (GJK/EPA on hull vertices) fast.
@@ -38,7 +78,10 @@ import contextlib
 import hashlib
 import io
 import json
+import math
 import os
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -55,6 +98,8 @@ from semgrasp_env.paths import cache_dir
 
 __all__ = [
     "DEFAULT_THRESHOLD",
+    "DEFAULT_TIME_LIMIT",
+    "MAX_FACES",
     "MAX_HULLS",
     "MAX_HULL_VERTICES",
     "DecompositionConfig",
@@ -64,6 +109,7 @@ __all__ = [
     "load_hulls",
     "mesh_hash",
     "save_hulls",
+    "simplify_to_faces",
 ]
 
 #: CoACD concavity threshold used unless told otherwise (chosen by measurement, see above).
@@ -72,27 +118,43 @@ DEFAULT_THRESHOLD = 0.03
 MAX_HULLS = 64
 #: Most vertices per convex hull.
 MAX_HULL_VERTICES = 128
+#: Face budget: a mesh with more triangles is simplified to at most this many before CoACD.
+MAX_FACES = 5000
+#: Seconds one CoACD run may take before :func:`decompose` stops it (DecompositionError).
+DEFAULT_TIME_LIMIT = 300.0
+#: CoACD's manifold pre-processing modes (see :class:`DecompositionConfig`).
+PREPROCESS_MODES = ("off", "auto", "on")
 #: Version of the ``.npz`` hull file layout (part of every cache key).
 HULL_FORMAT = 1
 
 
 @dataclass(frozen=True)
 class DecompositionConfig:
-    """CoACD parameters (validated). Every field is part of the cache key.
+    """CoACD parameters (validated). Every field but ``time_limit`` is part of the cache key.
 
     Attributes:
         threshold: Concavity threshold in (0, 1]: the largest allowed distance between a
-            piece and its convex hull, relative to the object's bounding-box size. Smaller
-            is more faithful and gives more hulls.
+            piece and its convex hull, relative to half the object's largest extent.
+            Smaller is more faithful and gives more hulls.
         max_hulls: Most hulls; CoACD merges pieces beyond it (>= 1).
         max_hull_vertices: Most vertices per hull; CoACD decimates beyond it (>= 8).
         resolution: CoACD surface sampling resolution for the concavity metric.
         preprocess_resolution: Voxel resolution of CoACD's manifold pre-processing (used
-            only when the mesh is not a 2-manifold, ``preprocess_mode="auto"``).
+            only when ``preprocess_mode`` runs it).
         mcts_iterations: Monte-Carlo tree search iterations per cut.
         mcts_depth: Search depth (cuts looked ahead).
         mcts_nodes: Child nodes per search node.
         seed: Random seed (CoACD is deterministic for a fixed seed).
+        max_faces: Face budget (>= 100): a mesh with more triangles is simplified
+            (:func:`simplify_to_faces`) to at most this many before CoACD runs.
+        preprocess_mode: CoACD's voxel re-meshing of its input: "off" (default: the mesh
+            as :func:`~semgrasp_env.objects.read_mesh` validated it, closed and
+            edge-manifold), "auto" (CoACD's default: re-mesh when its check finds
+            self-intersecting triangles, which scanned meshes often have; the re-meshed
+            input has 15-110 thousand triangles and made CoACD 10-100x slower) or "on".
+        time_limit: Seconds a CoACD run may take (> 0); beyond it :func:`decompose` stops
+            it and raises :class:`~semgrasp_env.errors.DecompositionError`. Not part of
+            the cache key or of :meth:`params`: it never changes the hulls.
     """
 
     threshold: float = DEFAULT_THRESHOLD
@@ -100,10 +162,13 @@ class DecompositionConfig:
     max_hull_vertices: int = MAX_HULL_VERTICES
     resolution: int = 2000
     preprocess_resolution: int = 50
-    mcts_iterations: int = 150
+    mcts_iterations: int = 50
     mcts_depth: int = 3
     mcts_nodes: int = 20
     seed: int = 0
+    max_faces: int = MAX_FACES
+    preprocess_mode: str = "off"
+    time_limit: float = DEFAULT_TIME_LIMIT
 
     def __post_init__(self) -> None:
         if not 0.0 < float(self.threshold) <= 1.0:
@@ -116,10 +181,21 @@ class DecompositionConfig:
                      "mcts_nodes"):  # fmt: skip
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if int(self.max_faces) < 100:
+            raise ConfigError(f"max_faces must be >= 100, got {self.max_faces!r}")
+        if self.preprocess_mode not in PREPROCESS_MODES:
+            raise ConfigError(f"preprocess_mode must be one of {', '.join(PREPROCESS_MODES)}, "
+                              f"got {self.preprocess_mode!r}")  # fmt: skip
+        limit = float(self.time_limit)
+        if not (math.isfinite(limit) and limit > 0):
+            raise ConfigError(f"time_limit must be a positive number of seconds, got "
+                              f"{self.time_limit!r}")  # fmt: skip
 
     def params(self) -> dict:
-        """The parameters as a plain dict (what cache keys and hull files record)."""
-        return asdict(self)
+        """The parameters that shape the hulls, as a plain dict (cache keys, hull files)."""
+        params = asdict(self)
+        del params["time_limit"]
+        return params
 
 
 class HullSet(NamedTuple):
@@ -129,7 +205,8 @@ class HullSet(NamedTuple):
         hulls: Convex pieces (closed, outward normals).
         params: The :class:`DecompositionConfig` parameters that made them.
         mesh_hash: :func:`mesh_hash` of the mesh they were computed from.
-        seconds: Wall time of the CoACD run that made them (s; 0 when read from disk).
+        seconds: Wall time of the run that made them (simplification and CoACD; s; 0 when
+            read from disk).
         origin: "computed" (this call ran CoACD), "cache" or "file" (loaded from disk).
     """
 
@@ -174,18 +251,24 @@ def decompose(
 ) -> HullSet:
     """Convex hulls of a closed mesh: from the cache, else by running CoACD.
 
+    A mesh with more than ``config.max_faces`` triangles is first simplified to that budget
+    (:func:`simplify_to_faces`); CoACD then runs in a child process that is stopped after
+    ``config.time_limit`` seconds. The hulls are sorted (by centroid), so the same mesh and
+    parameters give the same file.
+
     Args:
         mesh: A validated closed mesh (see :func:`semgrasp_env.objects.read_mesh`).
         config: CoACD parameters (default :class:`DecompositionConfig()`).
         cache: Read and write ``cache_dir("hulls")``; False always runs CoACD.
         progress: Show a tqdm progress line (on stderr) while CoACD runs.
-        label: Name shown on the progress line (default: the mesh's source file).
+        label: Name shown on the progress line and in errors (default: the mesh's file).
 
     Returns:
         The hulls, in the mesh's frame.
 
     Raises:
-        DecompositionError: CoACD failed or returned no usable hull.
+        DecompositionError: CoACD failed, ran past ``config.time_limit``, or returned no
+            usable hull; or the mesh could not be simplified to the face budget.
     """
     config = config or DecompositionConfig()
     digest = mesh_hash(mesh)
@@ -197,13 +280,63 @@ def decompose(
                 return hulls
     label = label or Path(str(mesh.metadata.get("source", "mesh"))).name
     start = time.perf_counter()
-    parts = _run_with_progress(lambda: _coacd(mesh, config), label, config, progress)
+    source = simplify_to_faces(mesh, int(config.max_faces), label=label)
+    parts = _run_with_progress(lambda: _coacd(source, config), label, config, progress,
+                               len(source.faces))  # fmt: skip
     seconds = time.perf_counter() - start
     hulls = _clean_hulls(parts, label)
     result = HullSet(tuple(hulls), config.params(), digest, seconds, "computed")
     if cache:
         save_hulls(path, result)
     return result
+
+
+def simplify_to_faces(
+    mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, *, label: str = "mesh"
+) -> trimesh.Trimesh:
+    """The mesh itself if it has at most ``max_faces`` triangles, else a simplified copy.
+
+    Simplification is manifold3d's edge collapse (``Manifold.simplify``): the result keeps
+    a subset of the vertices and every surface point moves by less than the tolerance.
+    The tolerance starts at 1e-4 of the largest extent and doubles, each pass simplifying
+    the previous result, until the budget is met (total movement < twice the last
+    tolerance); deterministic. 327,680 triangles -> 5,000 take ~3 s.
+
+    Raises:
+        DecompositionError: The mesh is not a manifold solid manifold3d accepts, or even a
+            tolerance of 5 % of its size leaves more than ``max_faces`` triangles.
+    """
+    if len(mesh.faces) <= max_faces:
+        return mesh
+    import manifold3d as m3d
+
+    solid = m3d.Manifold(m3d.Mesh64(
+        vert_properties=np.ascontiguousarray(mesh.vertices, dtype=np.float64),
+        tri_verts=np.ascontiguousarray(mesh.faces, dtype=np.uint32),
+    ))  # fmt: skip
+    fix = (f"simplify the mesh to at most {max_faces} triangles (MeshLab 'Quadric Edge "
+           "Collapse Decimation', Blender 'Decimate') or raise "
+           "DecompositionConfig(max_faces=...)")  # fmt: skip
+    if solid.status() != m3d.Error.NoError or solid.num_tri() == 0:
+        raise DecompositionError(
+            f"{label}: {len(mesh.faces)} triangles is above the {max_faces}-face budget and "
+            f"the mesh is not a solid manifold3d can simplify ({solid.status()}); {fix}"
+        )
+    extent = float(mesh.extents.max())
+    tolerance = 1e-4 * extent
+    while solid.num_tri() > max_faces:
+        if tolerance > 0.05 * extent:
+            raise DecompositionError(
+                f"{label}: {len(mesh.faces)} triangles could not be simplified to the "
+                f"{max_faces}-face budget within 5 % of its size; {fix}"
+            )
+        solid = solid.simplify(tolerance)
+        tolerance *= 2
+    out = solid.to_mesh64()
+    small = trimesh.Trimesh(np.asarray(out.vert_properties[:, :3], dtype=np.float64),
+                            np.asarray(out.tri_verts, dtype=np.int64), process=False)  # fmt: skip
+    small.metadata.update(mesh.metadata)
+    return small
 
 
 def save_hulls(path: str | Path, hulls: HullSet) -> None:
@@ -281,30 +414,93 @@ def _coacd_version() -> str:
         return "unknown"
 
 
+# CoACD runs in a child process (so a run past its time limit can be stopped): it reads the
+# mesh from an .npz, calls coacd.run_coacd with the JSON keyword arguments and writes the
+# pieces to another .npz.
+_WORKER = """
+import json, sys
+import numpy as np
+import coacd
+kwargs = json.loads(sys.argv[1])
+with np.load(sys.argv[2]) as data:
+    mesh = coacd.Mesh(data["vertices"], data["faces"])
+coacd.set_log_level("error")
+parts = coacd.run_coacd(mesh, **kwargs)
+vs = [np.asarray(v, dtype=np.float64).reshape(-1, 3) for v, _ in parts]
+fs = [np.asarray(f, dtype=np.int64).reshape(-1, 3) for _, f in parts]
+np.savez(sys.argv[3], counts=np.array([[len(v), len(f)] for v, f in zip(vs, fs)]).reshape(-1, 2),
+         vertices=np.vstack(vs + [np.zeros((0, 3))]),
+         faces=np.vstack(fs + [np.zeros((0, 3), dtype=np.int64)]))
+"""
+
+# Child processes of CoACD runs in progress, by the thread that waits for them.
+_CHILDREN: dict[int, subprocess.Popen] = {}
+
+
+class _TimeLimit(Exception):
+    """CoACD ran past its time limit (the child was stopped)."""
+
+
+def _coacd_kwargs(config: DecompositionConfig) -> dict:
+    return {
+        "threshold": float(config.threshold),
+        "max_convex_hull": int(config.max_hulls),
+        "preprocess_mode": str(config.preprocess_mode),
+        "preprocess_resolution": int(config.preprocess_resolution),
+        "resolution": int(config.resolution),
+        "mcts_nodes": int(config.mcts_nodes),
+        "mcts_iterations": int(config.mcts_iterations),
+        "mcts_max_depth": int(config.mcts_depth),
+        "merge": True,
+        "decimate": True,
+        "max_ch_vertex": int(config.max_hull_vertices),
+        "seed": int(config.seed),
+    }
+
+
 def _coacd(mesh: trimesh.Trimesh, config: DecompositionConfig) -> list:
-    import coacd
+    """CoACD's pieces [(vertices, faces), ...] of ``mesh``, run in a child process.
 
-    coacd.set_log_level("error")
-    return coacd.run_coacd(
-        coacd.Mesh(np.asarray(mesh.vertices, dtype=np.float64),
-                   np.asarray(mesh.faces, dtype=np.int32)),
-        threshold=float(config.threshold),
-        max_convex_hull=int(config.max_hulls),
-        preprocess_mode="auto",
-        preprocess_resolution=int(config.preprocess_resolution),
-        resolution=int(config.resolution),
-        mcts_nodes=int(config.mcts_nodes),
-        mcts_iterations=int(config.mcts_iterations),
-        mcts_max_depth=int(config.mcts_depth),
-        merge=True,
-        decimate=True,
-        max_ch_vertex=int(config.max_hull_vertices),
-        seed=int(config.seed),
-    )  # fmt: skip
+    Raises:
+        _TimeLimit: The run took longer than ``config.time_limit`` (the child is killed).
+        RuntimeError: The child failed (its exit status and the end of its output).
+    """
+    with tempfile.TemporaryDirectory(prefix="semgrasp-coacd-") as folder:
+        src, dst = os.path.join(folder, "mesh.npz"), os.path.join(folder, "parts.npz")
+        np.savez(src, vertices=np.asarray(mesh.vertices, dtype=np.float64),
+                 faces=np.asarray(mesh.faces, dtype=np.int32))  # fmt: skip
+        command = [sys.executable, "-c", _WORKER, json.dumps(_coacd_kwargs(config)), src, dst]
+        with open(os.path.join(folder, "log"), "w+b") as log:
+            child = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=log,
+                                     stderr=subprocess.STDOUT)  # fmt: skip
+            _CHILDREN[threading.get_ident()] = child
+            try:
+                child.wait(timeout=float(config.time_limit))
+            except subprocess.TimeoutExpired:
+                raise _TimeLimit() from None
+            finally:
+                if child.poll() is None:
+                    child.kill()
+                    child.wait()
+                _CHILDREN.pop(threading.get_ident(), None)
+            if child.returncode != 0 or not os.path.isfile(dst):
+                log.seek(0)
+                tail = log.read()[-2000:].decode(errors="replace").strip().splitlines()
+                raise RuntimeError(f"CoACD exited with status {child.returncode}"
+                                   + (f": {tail[-1]}" if tail else ""))  # fmt: skip
+        with np.load(dst) as data:
+            counts, vertices, faces = data["counts"], data["vertices"], data["faces"]
+    parts, v0, f0 = [], 0, 0
+    for nv, nf in counts:
+        parts.append((vertices[v0 : v0 + nv], faces[f0 : f0 + nf]))
+        v0, f0 = v0 + nv, f0 + nf
+    return parts
 
 
-def _run_with_progress(fn, label: str, config: DecompositionConfig, progress: bool):
-    """Run ``fn`` in a worker thread (CoACD releases the GIL) under a tqdm elapsed-time line."""
+def _run_with_progress(
+    fn, label: str, config: DecompositionConfig, progress: bool, faces: int | None = None
+):
+    """Run ``fn`` in a worker thread under a tqdm elapsed-time line; errors re-raised here."""
     from tqdm.auto import tqdm
 
     box: dict = {}
@@ -320,16 +516,36 @@ def _run_with_progress(fn, label: str, config: DecompositionConfig, progress: bo
     with tqdm(desc=desc, total=None, bar_format="{desc}: {elapsed}", disable=not progress,
               leave=False, mininterval=1.0) as bar:  # fmt: skip
         thread.start()
-        while thread.is_alive():
-            thread.join(0.25)
-            bar.update(0)
+        try:
+            while thread.is_alive():
+                thread.join(0.25)
+                bar.update(0)
+        except BaseException:  # KeyboardInterrupt: do not leave CoACD running
+            child = _CHILDREN.get(thread.ident or -1)
+            if child is not None and child.poll() is None:
+                child.kill()
+            raise
     if "error" in box:
         exc = box["error"]
+        if isinstance(exc, _TimeLimit):
+            size = f" ({faces} triangles)" if faces is not None else ""
+            raise DecompositionError(
+                f"{label}: CoACD did not finish within the {config.time_limit:g} s time "
+                f"limit{size} and was stopped; raise it with DecompositionConfig(time_limit="
+                f"...), decompose more coarsely (a larger threshold, e.g. `semgrasp-env "
+                f"objects add --threshold 0.05`), or simplify the mesh (fewer triangles: "
+                f"DecompositionConfig(max_faces=...), now {config.max_faces})"
+            ) from None
         raise DecompositionError(f"{label}: CoACD failed ({type(exc).__name__}: {exc})") from exc
     return box["value"]
 
 
 def _clean_hulls(parts: list, label: str) -> list[trimesh.Trimesh]:
+    """Closed convex hulls of CoACD's pieces (flat or empty ones dropped), in a fixed order.
+
+    CoACD finishes its pieces in whatever order its threads do; sorting by centroid (then
+    volume) makes the hull list, and so the hull file, the same on every run.
+    """
     hulls = []
     for vertices, _faces in parts:
         vertices = np.asarray(vertices, dtype=np.float64)
@@ -345,4 +561,5 @@ def _clean_hulls(parts: list, label: str) -> list[trimesh.Trimesh]:
         raise DecompositionError(
             f"{label}: CoACD returned no convex piece with a volume; check the mesh is a solid"
         )
-    return hulls
+    keys = [(*np.round(h.centroid, 9).tolist(), round(float(h.volume), 15)) for h in hulls]
+    return [hulls[i] for i in sorted(range(len(hulls)), key=lambda i: keys[i])]
