@@ -5,6 +5,17 @@ Usage (from the repository root)::
     .venv/bin/python benchmarks/objects.py                       # default threshold
     .venv/bin/python benchmarks/objects.py --thresholds 0.02,0.05,0.1
     .venv/bin/python benchmarks/objects.py --objects mug,bowl --repeat 50
+    .venv/bin/python benchmarks/objects.py --ycb                 # real scanned YCB meshes
+    .venv/bin/python benchmarks/objects.py --ycb DIR --objects 025_mug --old-time-limit 900
+
+``--ycb [DIR]`` decomposes every ``DIR/<name>/textured_meshlab.obj`` (default
+``../shared/data/dgrasp-dexycb/meshes`` beside the repository; skipped with a note when
+absent) with the package default and with the previous default (:data:`OLD_DEFAULT`: CoACD's
+voxel re-meshing on, 150 MCTS iterations, no face budget) side by side: wall seconds, CPU
+seconds of the CoACD process, hulls, volume IoU and dev95 (the 95th-percentile distance by
+which the collision surface stands out of the object). The previous default is stopped after
+``--old-time-limit`` seconds (it ran for up to 15 minutes on these meshes); ``--no-old``
+skips it.
 
 For each threshold and object it runs CoACD afresh (never from the cache; the cache is a
 temporary folder, so nothing of yours is touched) and prints wall time, hull count, the
@@ -20,10 +31,17 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import sys
 import tempfile
 import time
+from pathlib import Path
+
+#: The YCB meshes of the shared D-Grasp data, beside the repository.
+YCB_DIR = Path(__file__).resolve().parents[1].parent / "shared/data/dgrasp-dexycb/meshes"
+#: The decomposition defaults before the face budget and the scan speed-ups (as a config).
+OLD_DEFAULT = {"mcts_iterations": 150, "preprocess_mode": "auto", "max_faces": 10**9}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,8 +64,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=20, help="cached loads to time")
     parser.add_argument("--no-decompose", action="store_true",
                         help="only time cached loads")  # fmt: skip
+    parser.add_argument("--ycb", nargs="?", const=str(YCB_DIR), default=None, metavar="DIR",
+                        help="real YCB meshes instead of the bundled set "
+                             f"(default {YCB_DIR})")  # fmt: skip
+    parser.add_argument("--old-time-limit", type=float, default=300.0,
+                        help="seconds before the previous default is stopped (--ycb)")  # fmt: skip
+    parser.add_argument("--no-old", action="store_true",
+                        help="--ycb: only the current default")  # fmt: skip
     args = parser.parse_args(argv)
     os.environ.setdefault("SEMGRASP_ENV_CACHE", tempfile.mkdtemp(prefix="semgrasp-bench-"))
+    if args.ycb is not None:
+        return ycb(Path(args.ycb), args)
 
     from semgrasp_env.objects import DecompositionConfig, decompose, load_object
     from semgrasp_env.objects.decomposition import DEFAULT_THRESHOLD
@@ -107,6 +134,67 @@ def main(argv: list[str] | None = None) -> int:
             times.append(1000 * (time.perf_counter() - start))
         print(f"{name:>8} {len(asset.hulls):5d} {statistics.median(times):9.2f} "
               f"{max(times):8.2f}")  # fmt: skip
+    return 0
+
+
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def ycb(folder: Path, args: argparse.Namespace) -> int:
+    """Per YCB mesh: CoACD seconds, hulls, IoU, dev95 under the new and the old default."""
+    if not folder.is_dir():
+        print(f"--ycb: {folder} is absent (the shared D-Grasp/DexYCB data); nothing to measure")
+        return 0
+    from semgrasp_env.errors import DecompositionError
+    from semgrasp_env.objects import DecompositionConfig, decompose
+    from semgrasp_env.objects.fidelity import hull_fidelity
+    from semgrasp_env.objects.mesh_io import read_mesh
+
+    paths = sorted(folder.glob("*/textured_meshlab.obj"))
+    if args.objects:
+        wanted = set(args.objects.split(","))
+        paths = [p for p in paths if p.parent.name in wanted]
+    configs = {"new": DecompositionConfig()}
+    if not args.no_old:
+        configs["old"] = DecompositionConfig(**OLD_DEFAULT, time_limit=args.old_time_limit)
+    head = " | ".join(f"{k + ' sec':>8} {'cpu':>6} {'hulls':>5} {'IoU':>5} {'dev95mm':>7}"
+                      for k in configs)  # fmt: skip
+    print(f"{'mesh':<22} {'faces':>5} | {head}")
+    rows: dict[str, list] = {k: [] for k in configs}
+    for path in paths:
+        mesh = read_mesh(path)
+        cells = []
+        for key, config in configs.items():
+            cpu, start = _children_cpu(), time.perf_counter()
+            try:
+                result = decompose(
+                    mesh, config, cache=False, progress=False, label=path.parent.name
+                )
+            except DecompositionError:
+                seconds = time.perf_counter() - start
+                cells.append(f"{'>' + format(seconds, '.0f'):>8} {'':>6} {'stopped':>19}")
+                rows[key].append((seconds, None, None))
+                continue
+            seconds, cpu = time.perf_counter() - start, _children_cpu() - cpu
+            fid = hull_fidelity(mesh, result.hulls)
+            cells.append(f"{seconds:8.1f} {cpu:6.1f} {len(result.hulls):5d} {fid.iou:5.3f} "
+                         f"{1000 * fid.surface_p95:7.2f}")  # fmt: skip
+            rows[key].append((seconds, len(result.hulls), fid))
+        print(f"{path.parent.name:<22} {len(mesh.faces):5d} | {' | '.join(cells)}", flush=True)
+    for key, row in rows.items():
+        done = [r for r in row if r[2] is not None]
+        if not row:
+            continue
+        line = (f"{key}: worst {max(r[0] for r in row):.1f} s, total {sum(r[0] for r in row):.0f}"
+                f" s, {len(row) - len(done)} stopped")  # fmt: skip
+        if done:
+            line += (f"; IoU mean {statistics.mean(r[2].iou for r in done):.3f} (worst "
+                     f"{min(r[2].iou for r in done):.3f}), dev95 mean "
+                     f"{1000 * statistics.mean(r[2].surface_p95 for r in done):.2f} mm, "
+                     f"{sum(r[2].iou >= 0.9 for r in done)}/{len(done)} at IoU >= 0.9")  # fmt: skip
+        print(line)
     return 0
 
 
