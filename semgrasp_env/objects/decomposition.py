@@ -56,7 +56,9 @@ unchanged), rather than keeping old files valid through a versioned params schem
 new iteration count changes the hulls, so old files could not stand for the new default.
 
 YCB figures at the new default (``benchmarks/objects.py --ycb``; the old default beside it,
-stopped after ``--old-time-limit``): see the README's Objects section. Thin walls stay hard
+stopped after ``--old-time-limit``): the table in ``docs/benchmarks.md`` (Objects), which
+the README's Objects section (now ``docs/objects.md``) points to: at most 39 CPU s per mesh
+(the mug), 16 of 20 at IoU >= 0.9, mean 0.919. Thin walls stay hard
 for any setting: the YCB bowl is a 0.9 mm shell (volume/area), which 64 convex pieces cannot
 follow (union IoU ~0.36: each hull is a flat cap a few mm deep over a 1 mm wall); the mug's
 5 mm wall reaches 0.75 (the old default 0.65).
