@@ -3,9 +3,11 @@
 Modules, one concept each:
 
 - ``score``: :func:`score_grasps`, the whole run;
-- ``results``: ``results.jsonl`` (append-only, resumable, crash-safe) and ``run.json``;
+- ``results``: ``results.jsonl`` (append-only, resumable, crash-safe; error lines are
+  retried by a rerun) and ``run.json``;
+- ``lock``: one run per output folder at a time (``run.lock`` names its holder);
 - ``summary``: success rates with Wilson 95 % intervals, by object / instruction / hand;
-- ``report``: ``report.md`` and its PNG plots;
+- ``report``: ``report.md`` (which grasps held and why not), ``grasps.csv``, PNG plots;
 - ``pictures``: rendered frames at the reference and after the lift;
 - ``physical``: penetration depth, intersection volume, simulation displacement;
 - ``inside``: point-inside tests of MuJoCo collision geoms (for the intersection volume);

@@ -186,7 +186,8 @@ def _read(fd: int, wait: float = 0.0) -> dict[str, Any]:
     end = time.monotonic() + wait
     while True:
         try:
-            data = os.pread(fd, 4096, 0)
+            os.lseek(fd, 0, os.SEEK_SET)
+            data = os.read(fd, 4096)
             holder = json.loads(data) if data.strip() else {}
         except (OSError, ValueError):
             holder = {}
@@ -200,5 +201,6 @@ def _read(fd: int, wait: float = 0.0) -> dict[str, Any]:
 def _write(fd: int, holder: dict[str, Any]) -> None:
     data = (json.dumps(holder) + "\n").encode("utf-8")
     os.ftruncate(fd, 0)
-    os.pwrite(fd, data, 0)
+    os.lseek(fd, 0, os.SEEK_SET)
+    os.write(fd, data)
     os.fsync(fd)

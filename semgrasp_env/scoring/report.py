@@ -77,10 +77,18 @@ def preload() -> None:
         return
 
 
-def _figure(w: float, h: float):
+def _figure(w: float, h: float, *, margins: tuple[float, float, float, float] | None = None):
+    """A figure of ``w`` x ``h`` inches. With ``margins`` (left, right, bottom, top, in
+    inches) the subplots are placed by hand, not by the constrained layout, which costs
+    ~0.35 s on a 2 x 3 grid (the per-hand plots); without, constrained."""
     from matplotlib.figure import Figure
 
-    return Figure(figsize=(w, h), dpi=100, layout="constrained")
+    if margins is None:
+        return Figure(figsize=(w, h), dpi=100, layout="constrained")
+    fig = Figure(figsize=(w, h), dpi=100)
+    left, right, bottom, top = margins
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h)
+    return fig
 
 
 def _integer_ticks():
@@ -192,8 +200,10 @@ def plot_max_slide(
     largest = float(slides.max()) if len(slides) else limit
     top = slide_axis_end(slides, limit)
     bins = np.linspace(0, top, 31)
-    fig = _figure(7, 0.6 + 2.6 * len(hands))
-    axes = np.atleast_1d(fig.subplots(len(hands), 1, sharex=True, squeeze=False)[:, 0])
+    fig = _figure(7, 0.9 + 2.4 * len(hands), margins=(0.75, 0.15, 0.55, 0.35))
+    axes = np.atleast_1d(
+        fig.subplots(len(hands), 1, sharex=True, squeeze=False, gridspec_kw={"hspace": 0.12})[:, 0]
+    )
     for ax, hand in zip(axes, hands, strict=True):
         mine = [r for r in rows if r["hand"] == hand]
         for ok, colour, label in ((True, _OK, "held"), (False, _BAD, "failed")):
@@ -246,8 +256,10 @@ def plot_physical_metrics(records: Sequence[Mapping[str, Any]], path: Path) -> N
     data (no values, one value, all equal, NaN) is drawn and said as such."""
     per_grasp = list({(r["id"], r["hand"]): r for r in _scored(records)}.values())
     hands = _hands(per_grasp)
-    fig = _figure(10, 0.4 + 2.8 * len(hands))
-    axes = fig.subplots(len(hands), len(METRICS), squeeze=False)
+    fig = _figure(10, 0.3 + 2.9 * len(hands), margins=(0.7, 0.15, 0.55, 0.3))
+    axes = fig.subplots(
+        len(hands), len(METRICS), squeeze=False, gridspec_kw={"hspace": 0.55, "wspace": 0.22}
+    )
     labels = {
         "penetration_cm": "penetration depth (cm)",
         "intersection_cm3": "intersection volume (cm³)",

@@ -173,8 +173,13 @@ def score_grasps(
         :func:`semgrasp_env.scoring.summary.summarize` for its keys; it adds
         ``n_entries`` (entries in the input), ``grasps`` (their source), ``out``,
         ``seconds`` (wall time of this call), ``episodes_run``, ``pictures_error``
-        (None, or why pictures could not be rendered), ``slide_threshold_m``,
-        ``max_penetration_cm`` and ``metrics_settings``.
+        (None, or why pictures could not be rendered), ``plots_error`` (None, or {plot:
+        why it is missing}), ``not_retried`` (error lines that reached ``max_attempts``),
+        ``max_attempts``, ``stale_lock`` (None, or the holder of a lock left by a run that
+        is gone, taken over), ``slide_threshold_m``, ``max_penetration_cm`` and
+        ``metrics_settings``. Besides ``summary.json`` and ``report.md`` it writes
+        ``grasps.csv`` (every episode, failures first, with its reason) and keeps
+        ``run.lock`` (who uses the folder).
 
     Raises:
         ConfigError: Bad arguments (unknown hand or policy name, trials < 1, ...).
