@@ -118,12 +118,14 @@ def test_a_real_failure_says_when_and_how(tmp_path):
 def test_describe_failure():
     assert describe_failure(rec("g")) == ""
     assert describe_failure(rec("g", success=False)) == (
-        "dropped: slid 4.15 cm and fell (rose 0.20 cm) in the lift, 0.42 s after release; "
+        "dropped: slid 4.15 cm and fell (rose only 0.20 cm) in the lift, 0.42 s after release; "
         "lost thumb, index (touching at release: thumb, index, middle)"
     )
     slid = rec("g", success=False, failure="slid", failure_phase="hold", contacts_lost=[])
     assert describe_failure(slid).startswith("slid 4.15 cm relative to the hand in the hold")
     assert describe_failure(slid).endswith("still touching with thumb, index, middle")
+    sank = rec("g", success=False, lift_m=-0.0198)
+    assert "fell (ended 1.98 cm below its release height)" in describe_failure(sank)
     early = rec("g", success=False, failure="not lifted", failure_phase="close", failure_s=None)
     assert "before the release" in describe_failure(early)
     unstable = rec("g", success=False, failure="unstable", contacts_lost=None)

@@ -386,7 +386,12 @@ def describe_failure(record: Mapping[str, Any], max_penetration_cm: float | None
     if failure == "slid" and slide is not None:
         head = f"slid {_cm(slide)} cm relative to the hand"
     elif failure == "dropped" and slide is not None:
-        head = f"dropped: slid {_cm(slide)} cm and fell (rose {_cm(lift)} cm)"
+        fell = (
+            f"ended {_cm(-float(lift))} cm below its release height"
+            if isinstance(lift, (int, float)) and lift < 0
+            else f"rose only {_cm(lift)} cm"
+        )
+        head = f"dropped: slid {_cm(slide)} cm and fell ({fell})"
     elif failure == "not lifted" and lift is not None:
         head = f"not lifted (rose {_cm(lift)} cm)"
     elif failure == "unstable":
