@@ -238,14 +238,17 @@ def test_ctrl_c_to_the_process_group_while_workers_start(tmp_path, procs):
     workers = _workers(p.pid)
     procs.pids |= set(workers)
     time.sleep(0.4)  # they are importing (~1 s): Python's own SIGINT handler is installed
-    os.killpg(p.pid, signal.SIGINT)
-    try:
-        _, err = p.communicate(timeout=3)
-    except subprocess.TimeoutExpired:
-        # The main process may be importing trimesh for the objects, whose optional imports
-        # catch BaseException and so swallow a KeyboardInterrupt: press Ctrl-C again.
+    # The main process may be importing trimesh for the objects, whose optional imports
+    # catch BaseException and so swallow a KeyboardInterrupt: press Ctrl-C until it ends.
+    for _ in range(60):
         os.killpg(p.pid, signal.SIGINT)
-        _, err = p.communicate(timeout=60)
+        try:
+            _, err = p.communicate(timeout=0.5)
+            break
+        except subprocess.TimeoutExpired:
+            continue
+    else:
+        raise AssertionError("still running after 30 s of Ctrl-C")
     assert p.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert err.strip().splitlines()[-1] == "semgrasp-env score: interrupted"

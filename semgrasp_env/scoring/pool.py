@@ -200,10 +200,11 @@ def _sigint_ignored():
     in these few milliseconds is lost."""
     import threading
 
-    if threading.current_thread() is not threading.main_thread():
-        yield
+    old = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or old is None:
+        yield  # (None: a handler installed outside Python, which could not be put back)
         return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
