@@ -169,7 +169,8 @@ def test_kill9_of_a_worker_costs_one_item_and_a_rerun_retries_it(tmp_path, procs
     out = tmp_path / "out"
     p = procs.score(grasps, out, "--workers", "2")
     _wait(lambda: _n_lines(out) >= 1, 120, "a first result", p)
-    victim = _workers(p.pid)[0]  # busy: 6 items, 1 done, each ~0.5 s
+    time.sleep(0.15)  # both workers are inside an item (~0.5 s each), not between two
+    victim = _workers(p.pid)[0]
     os.kill(victim, signal.SIGKILL)
     _, err = p.communicate(timeout=180)
     assert p.returncode == 1, err  # scored, but one item hit an error
