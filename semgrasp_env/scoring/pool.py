@@ -28,6 +28,7 @@ import contextlib
 import math
 import multiprocessing as mp
 import os
+import pickle
 import signal
 import sys
 from collections import defaultdict, deque
@@ -191,6 +192,13 @@ class _Handle:
             return False
         return True
 
+    def send_bytes(self, data: bytes) -> bool:
+        try:
+            self.conn.send_bytes(data)
+        except (OSError, ValueError):
+            return False
+        return True
+
 
 @contextlib.contextmanager
 def _sigint_ignored():
@@ -243,7 +251,7 @@ def _worker_main(conn, parent: int) -> None:
     _die_with_parent(parent)
     try:
         conn.send(("hello", os.getpid()))
-        job = conn.recv()  # EOFError: the parent is gone
+        job = pickle.loads(conn.recv_bytes())  # EOFError: the parent is gone
     except (EOFError, OSError):
         return
     configure_logging(job.log_path)
@@ -296,6 +304,7 @@ def _run_processes(
     restarts = len(handles) if restart is not None else 0
     deaths: list[str] = []
     live = list(handles)
+    payload: bytes | None = None
 
     def hand_out(h) -> None:
         nonlocal on_idle
@@ -379,8 +388,10 @@ def _run_processes(
                     live.append(restart())
                 continue
             kind = message[0]
-            if kind == "hello":  # imported: now the job (it may be large)
-                h.send(job)
+            if kind == "hello":  # imported: now the job (pickled once for every worker)
+                if payload is None:
+                    payload = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
+                h.send_bytes(payload)
             elif kind == "ready":
                 h.ready = True
                 hand_out(h)
