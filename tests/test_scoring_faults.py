@@ -142,14 +142,16 @@ def test_two_runs_on_one_folder_the_second_names_the_first_and_exits_2(tmp_path,
     b = procs.score(grasps, out, "--workers", "1")
     results = {p.pid: (p, *p.communicate(timeout=180)) for p in (a, b)}
     codes = sorted(p.returncode for p, _, _ in results.values())
+    rows = _lines(out)
+    assert len(rows) == 3 and len(set(_keys(rows))) == 3  # not every result twice
+    # Both take the lock ~1.5 s in (after their imports) and hold it ~2 s: the second is
+    # refused. (Only a start more than that much later would find the first one done.)
     assert codes == [0, 2], [(p.returncode, err[-500:]) for p, _, err in results.values()]
     winner = next(p for p, _, _ in results.values() if p.returncode == 0)
     _, _, err = next(r for r in results.values() if r[0].returncode == 2)
     assert "is in use by another scoring run" in err and "Traceback" not in err
     assert f"pid {winner.pid} on {socket.gethostname()}, started " in err
     assert len(err.strip().splitlines()) == 1
-    rows = _lines(out)
-    assert len(rows) == 3 and len(set(_keys(rows))) == 3  # not every result twice
 
     # A lock left by a run that is gone (here: a pid that has exited) is taken over.
     gone = subprocess.Popen(["true"])
@@ -164,12 +166,12 @@ def test_two_runs_on_one_folder_the_second_names_the_first_and_exits_2(tmp_path,
 
 
 def test_kill9_of_a_worker_costs_one_item_and_a_rerun_retries_it(tmp_path, procs):
-    n = 6
-    grasps = _grasp_file(tmp_path, n)
+    n = 6 * 3  # grasps x trials: each worker has several items still to do at the kill
+    grasps = _grasp_file(tmp_path, 6)
     out = tmp_path / "out"
-    p = procs.score(grasps, out, "--workers", "2")
+    p = procs.score(grasps, out, "--workers", "2", "--trials", "3")
     _wait(lambda: _n_lines(out) >= 1, 120, "a first result", p)
-    time.sleep(0.15)  # both workers are inside an item (~0.5 s each), not between two
+    time.sleep(0.1)  # both workers are inside an item, not between two
     victim = _workers(p.pid)[0]
     os.kill(victim, signal.SIGKILL)
     _, err = p.communicate(timeout=180)
@@ -181,13 +183,13 @@ def test_kill9_of_a_worker_costs_one_item_and_a_rerun_retries_it(tmp_path, procs
     assert "worker process died while scoring it (killed by SIGKILL)" in errors[0]["failure"]
     assert errors[0]["attempts"] == 1
 
-    # The rerun retries the error line: one line per grasp, the retry in place of it.
-    again = procs.score(grasps, out, "--workers", "1")
+    # The rerun retries the error line: one line per item, the retry in place of it.
+    again = procs.score(grasps, out, "--workers", "1", "--trials", "3")
     _, err = again.communicate(timeout=180)
     assert again.returncode == 0, err
     rows = _lines(out)
     assert len(rows) == n and len(set(_keys(rows))) == n
-    retried = next(r for r in rows if r["id"] == errors[0]["id"])
+    retried = next(r for r in rows if _keys([r]) == _keys(errors))
     assert retried["status"] == "scored" and retried["attempts"] == 2
     summary = json.loads((out / "summary.json").read_text())
     assert summary["n"] == n and summary["errors"] == 0 and summary["episodes_run"] == 1
