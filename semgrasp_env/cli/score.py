@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from semgrasp_env.cli._common import GRASPS_HELP, add_no_progress
+
 __all__ = ["EXIT_CODES", "register", "run"]
 
 #: Exit codes of ``semgrasp-env score``.
@@ -31,13 +33,15 @@ def register(subparsers) -> None:
             "it and lift the object 10 cm, and judge it (held: slid <= 4 cm relative to the "
             "hand). Writes DIR/results.jsonl (one line per grasp, hand and trial, as they "
             "finish; rerunning with the same DIR resumes), DIR/summary.json (success rate, "
-            "Wilson 95 %% interval, by object and instruction, physical metrics) and "
-            "DIR/report.md with plots and pictures."
+            "Wilson 95 % interval, by object and instruction, physical metrics) and "
+            "DIR/report.md (which grasps held and why not) with plots and pictures, beside "
+            "DIR/grasps.csv (every episode). One run at a time may use DIR; a rerun retries "
+            "episodes that ended in an error (up to 3 attempts)."
         ),
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("grasps", metavar="GRASPS", help="grasp file (.npz, .json, .jsonl)")
+    parser.add_argument("grasps", metavar="GRASPS", help=GRASPS_HELP)
     parser.add_argument(
         "--hand", choices=("mano", "shadow", "both"), default="mano", help="hand (default mano)"
     )
@@ -50,7 +54,9 @@ def register(subparsers) -> None:
         "beside it is used)",
     )
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    parser.add_argument("--trials", type=int, default=1, metavar="K", help="episodes per grasp")
+    parser.add_argument(
+        "--trials", type=int, default=1, metavar="K", help="episodes per grasp (default 1)"
+    )
     parser.add_argument(
         "--workers", type=int, default=None, metavar="W", help="processes (default: all cores)"
     )
@@ -83,7 +89,7 @@ def register(subparsers) -> None:
         "'penetrating'). 0.5 is Grasp-as-You-Say's rule (held and max penetration < 5 mm). "
         "Default: the lift verdict alone",
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_no_progress(parser)
     parser.set_defaults(run=run)
 
 
@@ -204,10 +210,11 @@ def _command(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from semgrasp_env.paths import grasp_file
     from semgrasp_env.scoring import score_grasps
 
     summary = score_grasps(
-        args.grasps,
+        grasp_file(args.grasps),  # a file, or a bundled set by name (default, train, heldout)
         args.out,
         hand=args.hand,
         policy=args.policy,
@@ -218,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
         metrics=not args.no_metrics,
         max_penetration_cm=args.max_penetration,
         pictures=args.pictures,
-        progress=not args.quiet,
+        progress=not args.no_progress,
         command=_command(args),
     )
     stale = summary.get("stale_lock")
