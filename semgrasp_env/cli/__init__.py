@@ -6,7 +6,8 @@ handler. Heavy imports (mujoco, torch) stay inside the handlers so ``--help`` is
 
 Exit codes:
     0: success.
-    1: the command ran but its check failed (e.g. a demo whose grasp did not hold).
+    1: the command ran but some entries were rejected (the rest processed) or its check
+       failed (e.g. a demo whose grasp did not hold).
     2: bad usage or bad input (a message names what is wrong and the fix).
     130: interrupted (Ctrl-C); work already written is kept.
 """
@@ -18,7 +19,7 @@ import sys
 from collections.abc import Sequence
 
 from semgrasp_env import __version__
-from semgrasp_env.cli import annotate, demo, objects, retarget, score, synthesize, train
+from semgrasp_env.cli import annotate, demo, imports, objects, retarget, score, synthesize, train
 from semgrasp_env.errors import SemGraspError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "main"]
@@ -29,7 +30,7 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 # One module per subcommand; add new ones here.
-_SUBCOMMANDS = (demo, objects, retarget, score, synthesize, annotate, train)
+_SUBCOMMANDS = (demo, objects, imports, retarget, score, synthesize, annotate, train)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,7 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
             "Does a generated human grasp hold? Put MANO grasps into MuJoCo physics "
             "(a MANO-like or Shadow hand), lift the object 10 cm and score the result."
         ),
-        epilog="Exit codes: 0 ok, 1 check failed, 2 bad usage or input, 130 interrupted.",
+        epilog=(
+            "Exit codes: 0 ok, 1 some entries rejected (the rest processed) or a check "
+            "failed, 2 bad usage or input, 130 interrupted."
+        ),
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -42,6 +42,7 @@ from semgrasp_env.paths import assets_dir, data_dir
 __all__ = [
     "NAME_PATTERN",
     "bundled_names",
+    "ensure_registered",
     "load_object",
     "object_info",
     "register_object",
@@ -260,6 +261,7 @@ def register_object(
             "parts": {},
             "mesh": "mesh.obj",
             "source": str(source),
+            "source_sha256": _file_sha256(source),
             "source_scale": scale,
             "source_repairs": repairs,
             "hulls": {"file": "hulls.npz", "count": len(hulls.hulls), **hulls.params},
@@ -272,3 +274,61 @@ def register_object(
         if staging.exists():
             shutil.rmtree(staging, ignore_errors=True)
     return load_object(name, decomposition=config, progress=progress)
+
+
+def _file_sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def ensure_registered(
+    mesh_path: str | Path,
+    name: str,
+    *,
+    mass: float,
+    scale: float = 1.0,
+    category: str = "object",
+    progress: bool = True,
+) -> bool:
+    """Register ``mesh_path`` as ``name`` unless it is registered already from that file.
+
+    A registered object whose source file (by content) and scale match is kept; if only
+    its mass differs, its meta.json is rewritten with the new mass (no decomposition).
+    Otherwise the mesh is (re-)registered, its hulls coming from the cache when known.
+
+    Args:
+        mesh_path: The mesh file.
+        name: Registry name.
+        mass: Mass in kg.
+        scale: File units -> metres.
+        category: Free-form category label.
+        progress: Show progress while CoACD runs.
+
+    Returns:
+        True if the registry changed (registered, re-registered or mass updated).
+
+    Raises:
+        AssetError: As :func:`register_object`.
+    """
+    source = Path(mesh_path).expanduser().resolve()
+    if not source.is_file():
+        raise AssetError(f"{source}: no such mesh file (for object {name!r})")
+    if name in registered_names():
+        meta = object_info(name)
+        same = (
+            meta.get("source_sha256") == _file_sha256(source) and meta.get("source_scale") == scale
+        )
+        if same:
+            if meta.get("mass") == float(mass):
+                return False
+            folder = Path(meta["folder"])
+            stored = {k: v for k, v in meta.items() if k not in ("origin", "folder")}
+            stored["mass"] = float(mass)
+            tmp = folder / "meta.json.tmp"
+            tmp.write_text(json.dumps(stored, indent=2) + "\n")
+            tmp.replace(folder / "meta.json")
+            return True
+    register_object(source, name, scale=scale, mass=mass, category=category, overwrite=True,
+                    progress=progress)  # fmt: skip
+    return True
