@@ -28,7 +28,7 @@ __all__ = [
 ]
 
 #: Gymnasium id of each hand's lift environment.
-HAND_ENV_IDS = {"mano": "SemGrasp/MANOLift-v0", "shadow": "SemGrasp/ShadowLift-v0"}
+HAND_ENV_IDS = {"mano": "SemGrasp/MANOLift-v1", "shadow": "SemGrasp/ShadowLift-v1"}
 
 VEC_ENVS = ("dummy", "subproc")
 

@@ -4,7 +4,7 @@ The file maps a Gymnasium id to its hyperparameters, exactly as rl-baselines3-zo
 ``hyperparams/ppo.yml`` does, so the same file drives ``semgrasp-env train`` and
 ``python -m rl_zoo3.train --algo ppo --gym-packages semgrasp_env --env ID -conf FILE``::
 
-    SemGrasp/MANOLift-v0:
+    SemGrasp/MANOLift-v1:
       normalize: true          # VecNormalize (obs and reward); or "dict(norm_reward=False)"
       n_envs: 2
       n_timesteps: !!float 5e6

@@ -72,12 +72,20 @@ class LoadedPolicy:
         self.model_path = model_path
         self.vecnormalize_path = vecnormalize_path
         self._obs_size = int(model.observation_space.shape[0])
-        # Trained as residuals on the scripted baseline: add the baseline back.
+        # Trained as residuals on the scripted baseline: add the baseline back, with the
+        # squeeze it was trained with (v0 envs had no press and ScriptedGrasp squeezed 0.3).
         self._scripted = None
         if metadata.get("env_wrapper") == RESIDUAL_WRAPPER:
             from semgrasp_env.controllers import ScriptedGrasp
 
-            self._scripted = ScriptedGrasp.for_hand(self.hand)
+            squeeze = metadata.get("scripted_squeeze", 0.3 if self.trained_on_v0 else 0.0)
+            self._scripted = ScriptedGrasp.for_hand(self.hand, squeeze=float(squeeze))
+
+    @property
+    def trained_on_v0(self) -> bool:
+        """Trained in a ``-v0`` env (short fingertips, soft servos, no press): it runs in
+        the ``-v1`` envs (same spaces) but was not trained under their dynamics."""
+        return bool(self.env_id and self.env_id.endswith("-v0"))
 
     def __repr__(self) -> str:
         return f"LoadedPolicy(hand={self.hand!r}, model={str(self.model_path)!r})"
@@ -195,8 +203,10 @@ def load(name_or_path: str | os.PathLike) -> LoadedPolicy:
                 f"statistics {stats_path} (obs {shape}) do not belong to model {path} "
                 f"(obs {model.observation_space.shape})"
             )
-    if metadata.get("env_id") not in (None, *HAND_ENV_IDS.values()):
-        raise PolicyFileError(f"{path}: unknown env id {metadata['env_id']!r} in policy.json")
+    known = {i.rsplit("-v", 1)[0] for i in HAND_ENV_IDS.values()}
+    recorded = metadata.get("env_id")
+    if recorded is not None and str(recorded).rsplit("-v", 1)[0] not in known:
+        raise PolicyFileError(f"{path}: unknown env id {recorded!r} in policy.json")
     if "env_wrapper" not in metadata:  # rl-zoo3 writes its hyperparameters in ENV/config.yml
         metadata = {**metadata, "env_wrapper": _zoo_env_wrapper(path.parent / path.stem)}
     if "hand" not in metadata:  # e.g. a model trained by rl-zoo3: tell by the action size

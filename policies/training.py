@@ -406,6 +406,7 @@ def _metadata(
         "action_size": int(venv.action_space.shape[0]),
         "env_kwargs": dict(hp.env_kwargs),
         "env_wrapper": RESIDUAL_WRAPPER if hp.residual else None,
+        "scripted_squeeze": 0.0,
         "normalize": hp.normalize,
         "grasps": _file_info(grasps, train_set),
         "eval_grasps": {**_file_info(eval_path, eval_set), "is_training_set": eval_is_train},

@@ -38,8 +38,9 @@ class RetargetConfig:
         palm_orientation_weight: Weight of the palm frame's orientation (per radian).
         tip_inset_m: Per finger (thumb, index, middle, ring, pinky): how far back from the
             MANO tip keypoint, along the distal bone, the Shadow pad site is placed
-            (MANO tips are at the end of the finger, Shadow pad sites under the pad
-            centre), metres.
+            (MANO tips, the mesh's tip vertices, are at the end of the finger, 22.8-38.2 mm
+            beyond the last joint; Shadow pad sites under the pad centre), metres. The
+            pad targets sit 14, 12, 13, 12 and 11 mm beyond the last MANO joint.
         limit_weight: Weight of the joint-limit loss (per radian beyond the margin);
             0 disables it.
         limit_margin_rad: The limit loss starts this far inside each joint's range
@@ -71,7 +72,7 @@ class RetargetConfig:
     knuckle_weight: float = 0.2
     wrist_weight: float = 0.3
     palm_orientation_weight: float = 0.01
-    tip_inset_m: tuple[float, float, float, float, float] = (0.010, 0.009, 0.009, 0.009, 0.008)
+    tip_inset_m: tuple[float, float, float, float, float] = (0.0242, 0.0116, 0.0187, 0.0185, 0.0118)
     limit_weight: float = 0.2
     limit_margin_rad: float = 0.02
     coupling_weight: float = 1.0

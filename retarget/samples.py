@@ -103,15 +103,16 @@ def _thumb_target(name: str, kp: NDArray) -> NDArray:
 # Thumb hinge angles (deg) per prototype, MANO joints 13, 14, 15 x (x, y, z): the result
 # of a bounded least-squares fit (L-BFGS-B from the zero pose, inside the thumb's
 # JOINT_RANGES, cost 1e4 |tip - target|^2 + 1e-3 |angles|^2) of the thumb tip to the
-# prototype's thumb target (_thumb_target), rounded to 0.1 deg. The tests check that the
+# prototype's thumb target (_thumb_target), rounded to 0.1 deg, with MANO's own fingertips
+# (mano.constants.FINGERTIP_OFFSET_LOCAL_M). The tests check that the
 # tips land on their targets.
 _THUMB_DEG = {
-    "power": ((17.0, -24.2, 14.5), (1.9, 2.5, -0.8), (2.2, 1.7, 0.6)),
-    "spherical": ((16.8, -17.2, -9.9), (57.1, 5.5, 40.4), (29.4, -1.0, 33.3)),
-    "pinch": ((48.9, -31.7, 38.7), (-7.8, 17.1, -8.1), (0.1, 0.1, -0.1)),
-    "tripod": ((65.8, -35.6, 46.8), (-7.9, 17.6, -8.5), (0.0, 0.0, 0.0)),
-    "lateral": ((1.7, -8.9, 1.0), (11.4, -20.8, 9.4), (7.7, -11.4, 6.7)),
-    "palmar": ((16.0, -48.0, 24.0), (-9.0, 18.0, -8.0), (0.0, 0.0, 0.0)),
+    "power": ((1.6, 2.1, -3.0), (15.4, -21.0, 13.6), (19.0, -17.6, 18.8)),
+    "spherical": ((12.9, -6.5, -9.7), (49.4, 1.9, 30.9), (43.4, 15.6, 46.1)),
+    "pinch": ((14.1, -13.7, 9.4), (14.5, -12.3, 11.3), (16.5, -9.6, 15.2)),
+    "tripod": ((22.3, -27.4, 20.0), (11.8, -17.1, 12.7), (5.8, -7.9, 6.6)),
+    "lateral": ((-7.9, 10.3, -7.5), (21.9, -29.3, 17.8), (23.3, -25.5, 22.3)),
+    "palmar": ((1.4, -12.9, -0.7), (9.4, -24.1, 6.7), (7.8, -16.7, 6.1)),
 }
 
 

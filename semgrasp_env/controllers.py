@@ -1,10 +1,13 @@
 """Controllers usable where a policy is: the no-learning baseline of the lift envs.
 
-:class:`ScriptedGrasp` leaves the environment's scripted trajectory (approach, close onto
-the reference, lift) as it is and adds a squeeze: from the close phase on, the finger
-targets go past the reference, away from the open hand, by ``squeeze`` times the distance
-between the two, so the fingers press into the object instead of just touching it. It
-reads only the observation, so it works on a single env or a vector of them.
+:class:`ScriptedGrasp` leaves the environment's scripted trajectory as it is: approach with
+the thumb opened away from the object, close onto the reference, press the digits that
+touch it a little further in (:mod:`semgrasp_env.envs.grasp_close`), lift. Its optional
+``squeeze`` adds more: from the close phase on, the finger targets go past the reference,
+away from the open hand, by ``squeeze`` times the distance between the two (the ``-v0``
+environments had no press and used ``squeeze=0.3``; on the DexYCB labels it now costs
+lifts: 0.2 -> 62.5 % against 67.0 % without). It reads only the observation, so it works
+on a single env or a vector of them.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ __all__ = ["ScriptedGrasp", "ScriptedResidual"]
 
 
 class ScriptedGrasp:
-    """Scripted baseline: approach, squeeze past the reference, lift.
+    """Scripted baseline: follow the environment's approach, close, press and lift.
 
     Args:
         env: A lift environment (or a wrapper / vector env around one); only its hand
@@ -38,7 +41,7 @@ class ScriptedGrasp:
         >>> action, _ = controller.predict(obs, deterministic=True)
     """
 
-    def __init__(self, env: gym.Env | None = None, *, squeeze: float = 0.3, hand=None) -> None:
+    def __init__(self, env: gym.Env | None = None, *, squeeze: float = 0.0, hand=None) -> None:
         if not 0 <= squeeze <= 2:
             raise SemGraspError(f"squeeze must be in [0, 2], got {squeeze!r}")
         if (env is None) == (hand is None):
@@ -57,7 +60,7 @@ class ScriptedGrasp:
         self._nu = len(self._scale)
 
     @classmethod
-    def for_hand(cls, name: str, *, squeeze: float = 0.3) -> ScriptedGrasp:
+    def for_hand(cls, name: str, *, squeeze: float = 0.0) -> ScriptedGrasp:
         """The controller for a hand by name ("mano" or "shadow"), without an env."""
         from semgrasp_env.envs.hands import ManoLiftHand, ShadowLiftHand
 
@@ -106,7 +109,7 @@ class ScriptedResidual(gym.Wrapper):
         squeeze: The :class:`ScriptedGrasp` squeeze.
     """
 
-    def __init__(self, env: gym.Env, squeeze: float = 0.3) -> None:
+    def __init__(self, env: gym.Env, squeeze: float = 0.0) -> None:
         super().__init__(env)
         self.controller = ScriptedGrasp(env, squeeze=squeeze)
         self._obs = None

@@ -137,7 +137,11 @@ def load_grasps_partial(
 
 
 def _load(path, objects) -> tuple[list[ReferenceGrasp], list[GraspValidationError]]:
+    from semgrasp_env.paths import BUNDLED_GRASP_SETS, grasp_file
+
     path = Path(path)
+    if not path.exists() and str(path).removesuffix(".npz") in BUNDLED_GRASP_SETS:
+        path = grasp_file(path)  # a bundled set by name (default, train, heldout)
     known = set(object_names() if objects is None else objects)
     grasps: list[ReferenceGrasp] = []
     errors: list[GraspValidationError] = []

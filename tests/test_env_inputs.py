@@ -28,7 +28,7 @@ from semgrasp_env.errors import ActionError, ConfigError, ResetNeededError, SemG
 from semgrasp_env.mano.model import ManoHandConfig
 
 GRASPS = REPO / "tests" / "data" / "can_power.json"
-MANO, SHADOW = "SemGrasp/MANOLift-v0", "SemGrasp/ShadowLift-v0"
+MANO, SHADOW = "SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v1"
 
 
 @pytest.fixture(scope="module", params=[MANO, SHADOW])
@@ -273,7 +273,7 @@ from semgrasp_env.errors import ConfigError, SemGraspError
 grasps, check = sys.argv[1], sys.argv[2] == "1"
 print("MUJOCO_GL", os.environ.get("MUJOCO_GL"), flush=True)
 try:
-    gym.make("SemGrasp/MANOLift-v0", grasps=grasps, render_mode="human")
+    gym.make("SemGrasp/MANOLift-v1", grasps=grasps, render_mode="human")
     print("make: no error")
 except ConfigError as exc:
     print("make:", exc, flush=True)
@@ -285,7 +285,7 @@ except SemGraspError as exc:
     print("launch:", exc, flush=True)
 if check:
     from gymnasium.utils.env_checker import check_env
-    env = gym.make("SemGrasp/MANOLift-v0", grasps=grasps)
+    env = gym.make("SemGrasp/MANOLift-v1", grasps=grasps)
     try:
         check_env(env.unwrapped)  # its default render check makes a "human" env
         print("check_env: no error")

@@ -18,7 +18,7 @@ from semgrasp_env.envs.physics import PhysicsConfig
 from semgrasp_env.errors import SemGraspError
 
 GRASPS = REPO / "tests" / "data" / "can_power.json"
-IDS = ["SemGrasp/MANOLift-v0", "SemGrasp/ShadowLift-v0"]
+IDS = ["SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v1"]
 
 
 @pytest.fixture(scope="module", params=IDS)
@@ -127,21 +127,23 @@ def test_instability_ends_the_episode_as_unstable(env):
 
 
 def test_scripted_controller_acts_like_a_policy(env):
-    controller = ScriptedGrasp(env)
+    controller = ScriptedGrasp(env)  # follows the env's plan: zero residuals
+    squeezing = ScriptedGrasp(env, squeeze=0.3)
     obs, _ = env.reset(seed=0)
     for _ in range(40):  # into the close phase
         obs, *_ = env.step(controller(obs))
     action, state = controller.predict(obs, deterministic=True)
     assert action.shape == env.action_space.shape and state is None
-    assert np.abs(action).max() > 0  # it squeezes
-    batch = controller(np.stack([obs, obs]))
+    assert np.abs(action).max() == 0
+    assert np.abs(squeezing(obs)).max() > 0  # the optional squeeze goes past the reference
+    batch = squeezing(np.stack([obs, obs]))
     assert batch.shape == (2, *env.action_space.shape)
 
 
 @pytest.mark.needs_gl
 def test_rgb_array_rendering():
     env = gym.make(
-        "SemGrasp/MANOLift-v0", grasps=str(GRASPS), render_mode="rgb_array", width=160, height=120
+        "SemGrasp/MANOLift-v1", grasps=str(GRASPS), render_mode="rgb_array", width=160, height=120
     )
     env.reset(seed=0)
     frame = env.render()
@@ -153,11 +155,11 @@ def test_rgb_array_rendering():
 def test_bad_arguments_are_named():
     grasps = load_grasps(GRASPS)
     with pytest.raises(SemGraspError, match="protocol"):
-        gym.make("SemGrasp/MANOLift-v0", grasps=grasps, protocol="lift")
+        gym.make("SemGrasp/MANOLift-v1", grasps=grasps, protocol="lift")
     with pytest.raises(SemGraspError, match="render_mode"):
-        gym.make("SemGrasp/MANOLift-v0", grasps=grasps, render_mode="video")
+        gym.make("SemGrasp/MANOLift-v1", grasps=grasps, render_mode="video")
     with pytest.raises(SemGraspError, match="at least one"):
-        gym.make("SemGrasp/MANOLift-v0", grasps=[])
+        gym.make("SemGrasp/MANOLift-v1", grasps=[])
     for bad in ({"cone": "round"}, {"jacobian": "full"}, {"frame_skip": 0}, {"timestep": 0.1}):
         with pytest.raises(SemGraspError, match=next(iter(bad))):
             PhysicsConfig(**bad)
@@ -177,7 +179,7 @@ def test_placement_turns_the_palm_down_with_1_mm_clearance():
     from semgrasp_env.envs.placement import lowest_geom_z
     from semgrasp_env.mano.kinematics import palm_normal
 
-    env = gym.make("SemGrasp/MANOLift-v0", grasps=str(GRASPS)).unwrapped
+    env = gym.make("SemGrasp/MANOLift-v1", grasps=str(GRASPS)).unwrapped
     env.reset(seed=0)
     scene, m, d = env._scene, env.model, env.data
     d.qpos[scene.hand_qpos] = env._ref.qpos  # the hand at its reference
@@ -234,7 +236,7 @@ def test_contact_flags_match_the_contact_list(env):
 
 
 def test_dgrasp_protocol_drops_the_table_and_holds_the_wrist():
-    env = gym.make("SemGrasp/MANOLift-v0", grasps=str(GRASPS), protocol="dgrasp").unwrapped
+    env = gym.make("SemGrasp/MANOLift-v1", grasps=str(GRASPS), protocol="dgrasp").unwrapped
     controller = ScriptedGrasp(env)
     obs, _ = env.reset(seed=0)
     wrist_z = []
@@ -263,8 +265,8 @@ def test_shadow_lift_hand_grip_settings():
     own = hand_model()
     stiff = ShadowLiftHand().spec().compile()
     fingers = [own.actuator(n).id for n in C.FINGER_ACTUATOR_NAMES]
-    np.testing.assert_array_equal(stiff.actuator_gainprm[fingers, 0], 5.0)
-    np.testing.assert_array_equal(stiff.actuator_biasprm[fingers, 1], -5.0)
+    np.testing.assert_array_equal(stiff.actuator_gainprm[fingers, 0], 15.0)
+    np.testing.assert_array_equal(stiff.actuator_biasprm[fingers, 1], -15.0)
     np.testing.assert_array_equal(stiff.actuator_forcerange, own.actuator_forcerange)
     colliding = (own.geom_contype > 0) | (own.geom_conaffinity > 0)
     assert (stiff.geom_condim[colliding] == 4).all()
@@ -276,7 +278,7 @@ def test_shadow_lift_hand_grip_settings():
     np.testing.assert_array_equal(kept.geom_condim, own.geom_condim)
     np.testing.assert_array_equal(kept.geom_friction, own.geom_friction)
 
-    env = gym.make("SemGrasp/ShadowLift-v0", grasps=str(GRASPS), finger_kp=2.0)
+    env = gym.make("SemGrasp/ShadowLift-v1", grasps=str(GRASPS), finger_kp=2.0)
     assert env.unwrapped.model.actuator_gainprm[6, 0] == 2.0
     env.close()
     for bad in ({"finger_kp": 0.0}, {"condim": 2}, {"torsional_friction": -1.0}):
@@ -312,7 +314,7 @@ def test_formation_error_tells_a_grasp_taken_from_one_the_object_blocked():
     into = dataclasses.replace(
         base, id="into", transl=base.transl + 0.03 * palm_normal(base.keypoints())
     )
-    env = gym.make("SemGrasp/MANOLift-v0", grasps=[base, into])
+    env = gym.make("SemGrasp/MANOLift-v1", grasps=[base, into])
     controller = ScriptedGrasp(env)
     final = []
     for i in range(2):

@@ -9,7 +9,7 @@ import pytest
 from semgrasp_env import mano
 from semgrasp_env.errors import ManoRangeWarning
 from semgrasp_env.mano.constants import (
-    FINGERTIP_OFFSET_M,
+    FINGERTIP_OFFSET_LOCAL_M,
     HAND_JOINT_NAMES,
     JOINT_RANGES,
     KEYPOINT_SITES,
@@ -57,9 +57,8 @@ def reference_keypoints(go, transl, hand_pose):
         if isinstance(k, int):
             out.append(G[k][:3, 3] + transl)
         else:
-            last, prev, finger = TIP_OF[k]
-            bone = J[last] - J[prev]
-            offset = FINGERTIP_OFFSET_M[finger] * bone / np.linalg.norm(bone)
+            last, _prev, finger = TIP_OF[k]
+            offset = np.array(FINGERTIP_OFFSET_LOCAL_M[finger])
             out.append(G[last][:3, :3] @ offset + G[last][:3, 3] + transl)
     return np.array(out)
 
@@ -93,11 +92,17 @@ def test_keypoints_single_and_batched_shapes():
 def test_rest_pose_joints_tips_and_palm_normal():
     kp = mano.keypoints(np.zeros(3), np.zeros(3), np.zeros(45))
     np.testing.assert_allclose(kp[[0, 5, 9, 13, 17]], REST_JOINTS[[0, 1, 4, 10, 7]])
-    for tip, last, finger in ((4, 3, "thumb"), (8, 7, "index"), (20, 19, "pinky")):
-        assert np.linalg.norm(kp[tip] - kp[last]) == pytest.approx(FINGERTIP_OFFSET_M[finger])
+    # MANO's own tips (the mean-shape mesh's tip vertices) at rest: 22.8-38.2 mm beyond the
+    # last joint, roughly along the last bone (within 35 deg: the thumb tip curls).
+    lengths = {"thumb": 0.0382, "index": 0.0236, "middle": 0.0317, "ring": 0.0305,
+               "pinky": 0.0228}  # fmt: skip
+    for tip, last, finger in ((4, 3, "thumb"), (8, 7, "index"), (12, 11, "middle"),
+                              (16, 15, "ring"), (20, 19, "pinky")):  # fmt: skip
+        np.testing.assert_allclose(kp[tip] - kp[last], FINGERTIP_OFFSET_LOCAL_M[finger])
+        assert np.linalg.norm(kp[tip] - kp[last]) == pytest.approx(lengths[finger], abs=1e-4)
         bone = kp[last] - kp[last - 1]
         cos = np.dot(kp[tip] - kp[last], bone) / np.linalg.norm(kp[tip] - kp[last])
-        assert cos / np.linalg.norm(bone) == pytest.approx(1.0)
+        assert cos / np.linalg.norm(bone) > np.cos(np.radians(35))
     normal = mano.palm_normal(kp)
     assert normal @ [0, -1, 0] > 0.99
     # The global rotation turns about the wrist joint J_0: the wrist stays put.

@@ -67,14 +67,14 @@ def test_run_folder_holds_model_stats_metadata_logs(run_dir, grasp_pair):
     assert ckpt.is_file() and layout.checkpoint_stats(ckpt).is_file()
     assert list((run_dir / layout.TENSORBOARD_DIR).glob("PPO_1/events.out.tfevents.*"))
     meta = json.loads((run_dir / layout.METADATA).read_text())
-    assert meta["hand"] == "mano" and meta["env_id"] == "SemGrasp/MANOLift-v0"
+    assert meta["hand"] == "mano" and meta["env_id"] == "SemGrasp/MANOLift-v1"
     assert meta["timesteps"] == 1024 and meta["seed"] == 3 and meta["n_envs"] == 2
     assert meta["grasps"]["n"] == 2 and meta["eval_grasps"]["n"] == 1
     assert meta["eval_grasps"]["is_training_set"] is False
     assert meta["hyperparams"]["n_steps"] == 128 and meta["wall_time_s"] > 0
     # config.yml is rl-zoo3 format: keyed by env id, readable back.
     config = yaml.safe_load((run_dir / layout.CONFIG).read_text())
-    assert config["SemGrasp/MANOLift-v0"]["n_epochs"] == 1
+    assert config["SemGrasp/MANOLift-v1"]["n_epochs"] == 1
     with np.load(run_dir / layout.EVAL_DIR / layout.EVALUATIONS) as log:
         assert list(log["timesteps"]) == [512, 1024]
         assert log["successes"].shape == (2, 1)  # each held-out grasp once per evaluation
@@ -318,15 +318,15 @@ def test_hyperparams_parsing_like_rl_zoo(tmp_path):
     f = tmp_path / "ppo.yml"
     f.write_text(
         "default:\n  n_timesteps: !!float 2e4\n  policy: MlpPolicy\n"
-        "SemGrasp/MANOLift-v0:\n  n_timesteps: !!float 1e5\n"
+        "SemGrasp/MANOLift-v1:\n  n_timesteps: !!float 1e5\n"
         '  normalize: "dict(norm_reward=False)"\n'
         "  learning_rate: lin_1e-3\n  n_steps: 64\n  batch_size: 32\n"
         '  policy_kwargs: "dict(activation_fn=nn.ReLU, net_arch=[64, 64], log_std_init=-2)"\n'
     )
-    hp = policies.read_hyperparams(f, "SemGrasp/MANOLift-v0")
+    hp = policies.read_hyperparams(f, "SemGrasp/MANOLift-v1")
     assert hp.n_timesteps == 100_000 and hp.normalize
     assert hp.normalize_kwargs == {"norm_reward": False}
-    assert policies.read_hyperparams(f, "SemGrasp/MANOLift-v0", {"learning_rate": "1e-4"}
+    assert policies.read_hyperparams(f, "SemGrasp/MANOLift-v1", {"learning_rate": "1e-4"}
                                      ).ppo_kwargs["learning_rate"] == 1e-4  # fmt: skip
     lr = hp.ppo_kwargs["learning_rate"]
     assert isinstance(lr, LinearSchedule) and lr(1.0) == 1e-3 and lr(0.5) == 5e-4
@@ -334,7 +334,7 @@ def test_hyperparams_parsing_like_rl_zoo(tmp_path):
 
     assert hp.ppo_kwargs["policy_kwargs"]["activation_fn"] is torch.nn.ReLU
     assert hp.ppo_kwargs["policy_kwargs"]["log_std_init"] == -2
-    assert policies.read_hyperparams(f, "SemGrasp/ShadowLift-v0").n_timesteps == 20_000
+    assert policies.read_hyperparams(f, "SemGrasp/ShadowLift-v1").n_timesteps == 20_000
     with pytest.raises(ConfigError, match="only literals"):
         parse_value("__import__('os').system('true')")
     with pytest.raises(ConfigError, match="only literals"):
@@ -358,36 +358,36 @@ def test_hyperparams_parsing_like_rl_zoo(tmp_path):
 )
 def test_hyperparams_errors(tmp_path, entry, match):
     f = tmp_path / "ppo.yml"
-    f.write_text(yaml.safe_dump({"SemGrasp/MANOLift-v0": entry}))
+    f.write_text(yaml.safe_dump({"SemGrasp/MANOLift-v1": entry}))
     with pytest.raises(ConfigError, match=match):
-        policies.read_hyperparams(f, "SemGrasp/MANOLift-v0")
+        policies.read_hyperparams(f, "SemGrasp/MANOLift-v1")
 
 
 def test_hyperparams_file_errors(tmp_path):
     with pytest.raises(ConfigError, match="does not exist"):
-        policies.read_hyperparams(tmp_path / "no.yml", "SemGrasp/MANOLift-v0")
+        policies.read_hyperparams(tmp_path / "no.yml", "SemGrasp/MANOLift-v1")
     f = tmp_path / "ppo.yml"
     f.write_text("CartPole-v1:\n  n_timesteps: 10\n")
-    with pytest.raises(ConfigError, match="no entry for 'SemGrasp/MANOLift-v0'"):
-        policies.read_hyperparams(f, "SemGrasp/MANOLift-v0")
+    with pytest.raises(ConfigError, match="no entry for 'SemGrasp/MANOLift-v1'"):
+        policies.read_hyperparams(f, "SemGrasp/MANOLift-v1")
 
 
 def test_loads_a_model_in_rl_zoo_layout_without_metadata(run_dir, tmp_path):
     """rl-zoo3 saves ENV.zip with ENV/vecnormalize.pkl and no policy.json."""
-    zoo = tmp_path / "ppo" / "SemGrasp-MANOLift-v0_1"
-    (zoo / "SemGrasp-MANOLift-v0").mkdir(parents=True)
-    (zoo / "SemGrasp-MANOLift-v0.zip").write_bytes((run_dir / layout.MODEL).read_bytes())
-    (zoo / "SemGrasp-MANOLift-v0" / layout.VECNORMALIZE).write_bytes(
+    zoo = tmp_path / "ppo" / "SemGrasp-MANOLift-v1_1"
+    (zoo / "SemGrasp-MANOLift-v1").mkdir(parents=True)
+    (zoo / "SemGrasp-MANOLift-v1.zip").write_bytes((run_dir / layout.MODEL).read_bytes())
+    (zoo / "SemGrasp-MANOLift-v1" / layout.VECNORMALIZE).write_bytes(
         (run_dir / layout.VECNORMALIZE).read_bytes()
     )
     # rl-zoo3's config.yml: an OrderedDict of the hyperparameters, env_wrapper among them.
-    (zoo / "SemGrasp-MANOLift-v0" / "config.yml").write_text(
+    (zoo / "SemGrasp-MANOLift-v1" / "config.yml").write_text(
         "!!python/object/apply:collections.OrderedDict\n- - - env_wrapper\n"
         "    - semgrasp_env.controllers.ScriptedResidual\n  - - n_envs\n    - 4\n"
     )
-    policy = policies.load(zoo / "SemGrasp-MANOLift-v0.zip")
-    assert policy.hand == "mano" and policy.env_id == "SemGrasp/MANOLift-v0"
-    assert policy.vecnormalize_path == zoo / "SemGrasp-MANOLift-v0" / layout.VECNORMALIZE
+    policy = policies.load(zoo / "SemGrasp-MANOLift-v1.zip")
+    assert policy.hand == "mano" and policy.env_id == "SemGrasp/MANOLift-v1"
+    assert policy.vecnormalize_path == zoo / "SemGrasp-MANOLift-v1" / layout.VECNORMALIZE
     reference = policies.load(run_dir)
     obs = np.linspace(-1, 1, reference.model.observation_space.shape[0])
     np.testing.assert_array_equal(policy(obs), reference(obs))

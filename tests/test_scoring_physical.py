@@ -56,3 +56,24 @@ def test_metrics_config_is_validated():
     with pytest.raises(ConfigError, match="displacement_s"):
         MetricsConfig(displacement_s=0)
     assert np.isclose(MetricsConfig().voxel_m, 0.002)
+
+
+def test_displacement_measures_the_grasp_the_hand_formed():
+    from semgrasp_env.grasp_io import load_grasps
+    from semgrasp_env.paths import asset_path
+
+    held = load_grasps(asset_path("grasps", "default.npz"))[0]  # the set lifts every grasp
+    far = dataclasses.replace(held, id="far", transl=held.transl + np.array([0.0, 0.0, 0.3]))
+    env = make_env("mano", [held, far])
+    probe, policy = PhysicalProbe(env), ScriptedGrasp(env)
+    held = run_episode(env, policy, 0, seed=0)
+    release = env.unwrapped.release_state
+    assert held.success and release is not None and release.grasp_index == 0
+    from_episode = probe.measure(0, release=release)
+    # Without a release state the probe runs the scripted close itself: the same grasp.
+    assert probe.measure(0).displacement_cm == pytest.approx(from_episode.displacement_cm)
+    # A held grasp barely moves in 35/240 s; free fall would be 10.4 cm.
+    assert from_episode.displacement_cm < 2.0
+    # A release state of another grasp is not used for this one.
+    assert probe.measure(1, release=release).displacement_cm > 5.0
+    env.close()

@@ -65,12 +65,16 @@ def seed_for(name: str) -> int:
 
 
 def code_version() -> str:
-    """Hash of the synthesis package's source: any change to it invalidates the cache."""
-    import semgrasp_env.synthesis as synthesis
+    """Hash of the source the grasps depend on (the synthesis package, the MANO-like hand,
+    the lift environments and their controller): any change invalidates the cache."""
+    import semgrasp_env
 
+    root = Path(semgrasp_env.__file__).parent
     digest = hashlib.sha256()
-    for path in sorted(Path(synthesis.__file__).parent.glob("*.py")):
-        digest.update(path.read_bytes())
+    for folder in ("synthesis", "mano", "envs"):
+        for path in sorted((root / folder).glob("*.py")):
+            digest.update(path.read_bytes())
+    digest.update((root / "controllers.py").read_bytes())
     return digest.hexdigest()[:16]
 
 

@@ -1,7 +1,7 @@
 # PPO hyperparameters of the lift policies, in rl-baselines3-zoo's format (keyed by env id).
 # Used by `semgrasp-env train` (policies.train) and, unchanged, by
 #   python -m rl_zoo3.train --algo ppo --gym-packages semgrasp_env \
-#       --env SemGrasp/ShadowLift-v0 -conf policies/configs/ppo.yml
+#       --env SemGrasp/ShadowLift-v1 -conf policies/configs/ppo.yml
 # Episodes are 150 steps (3 s at 50 Hz); actions are residuals on the scripted targets.
 # Values: see the README's "Training policies" section for the pilots behind them: 4 envs
 # in a DummyVecEnv measured fastest on 2 cores; lr 3e-4 with 5 epochs of 512-sample
@@ -13,7 +13,7 @@
 # squeeze past the reference, lift), so training starts from the baseline's success
 # instead of from a hand that only touches the object; policies.load adds it back.
 
-SemGrasp/MANOLift-v0: &lift-defaults
+SemGrasp/MANOLift-v1: &lift-defaults
   normalize: true
   n_envs: 4
   n_timesteps: !!float 5e6
@@ -31,5 +31,5 @@ SemGrasp/MANOLift-v0: &lift-defaults
   max_grad_norm: 0.5
   policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
 
-SemGrasp/ShadowLift-v0:
+SemGrasp/ShadowLift-v1:
   <<: *lift-defaults

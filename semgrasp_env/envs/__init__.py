@@ -1,7 +1,7 @@
 """Gymnasium lift environments; importing :mod:`semgrasp_env` registers them.
 
-- ``SemGrasp/MANOLift-v0``: :class:`~semgrasp_env.envs.mano_lift.MANOLiftEnv`
-- ``SemGrasp/ShadowLift-v0``: :class:`~semgrasp_env.envs.shadow_lift.ShadowLiftEnv`
+- ``SemGrasp/MANOLift-v1``: :class:`~semgrasp_env.envs.mano_lift.MANOLiftEnv`
+- ``SemGrasp/ShadowLift-v1``: :class:`~semgrasp_env.envs.shadow_lift.ShadowLiftEnv`
 
 The environments end themselves when the protocol is over (150 steps of 20 ms by default);
 ``max_episode_steps`` is a safety net above that.
@@ -17,8 +17,8 @@ __all__ = ["ENV_IDS", "MAX_EPISODE_STEPS"]
 MAX_EPISODE_STEPS = 300
 
 ENV_IDS = {
-    "SemGrasp/MANOLift-v0": "semgrasp_env.envs.mano_lift:MANOLiftEnv",
-    "SemGrasp/ShadowLift-v0": "semgrasp_env.envs.shadow_lift:ShadowLiftEnv",
+    "SemGrasp/MANOLift-v1": "semgrasp_env.envs.mano_lift:MANOLiftEnv",
+    "SemGrasp/ShadowLift-v1": "semgrasp_env.envs.shadow_lift:ShadowLiftEnv",
 }
 
 for _id, _entry in ENV_IDS.items():

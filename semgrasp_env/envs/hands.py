@@ -9,6 +9,8 @@ the world axes, then three hinges.
 from __future__ import annotations
 
 import abc
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import NamedTuple
 
 import mujoco
@@ -50,6 +52,10 @@ class LiftHand(abc.ABC):
         link_bodies: Bodies (without prefix) reported in the per-link contact flags.
         wrist_body: Body (without prefix) that carries the wrist frame.
         nq: Number of hand qpos (6 wrist + fingers).
+        digits: Digit name (thumb, index, middle, ring, pinky) -> (indices into
+            ``link_bodies`` of its links, indices into the hand's qpos of its actuated
+            joints): what the scripted close presses (:mod:`semgrasp_env.envs.grasp_close`).
+        opposing_digits: Digits that open away from the object before the close.
     """
 
     name: str
@@ -58,6 +64,8 @@ class LiftHand(abc.ABC):
     keypoint_sites: tuple[str, ...]
     link_bodies: tuple[str, ...]
     wrist_body: str
+    digits: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]]
+    opposing_digits: tuple[str, ...] = ("thumb",)
 
     @abc.abstractmethod
     def spec(self) -> mujoco.MjSpec:
@@ -99,6 +107,14 @@ class ManoLiftHand(LiftHand):
     keypoint_sites = KEYPOINT_SITES
     link_bodies = JOINT_NAMES
     wrist_body = JOINT_NAMES[0]
+    # MANO joint j (link j) has qpos 6 + 3 (j - 1) + (0, 1, 2).
+    digits = MappingProxyType({
+        finger: (joints, tuple(6 + 3 * (j - 1) + a for j in joints for a in range(3)))
+        for finger, joints in (
+            ("thumb", (13, 14, 15)), ("index", (1, 2, 3)), ("middle", (4, 5, 6)),
+            ("ring", (10, 11, 12)), ("pinky", (7, 8, 9)),
+        )
+    })  # fmt: skip
 
     def __init__(
         self,
@@ -142,16 +158,19 @@ class ManoLiftHand(LiftHand):
 class ShadowLiftHand(LiftHand):
     """The Shadow hand of :mod:`semgrasp_env.shadow`, set from MANO grasps by the retargeter.
 
-    Each grasp is retargeted once (:func:`retarget.to_shadow`, with the object's hulls for
-    the penetration loss) and cached by the environment, unless precomputed ``fits``
-    (:func:`retarget.load_fits`) give the grasp's id.
+    Each grasp is retargeted once (:func:`retarget.to_shadow`) and cached by the
+    environment, unless precomputed ``fits`` (:func:`retarget.load_fits`) give the grasp's
+    id. By default the fit uses the grasp's keypoints alone, exactly as
+    ``semgrasp-env retarget`` does: with the object's hulls in the fit (its penetration
+    loss, ``fit_with_object=True``) the digits are pushed off the grasp, and the scripted
+    lift held fewer of D-Grasp's 376 DexYCB labels (52.9 % against 60.1 %); the close's
+    press (:mod:`semgrasp_env.envs.grasp_close`) brings them onto the surface instead.
 
     The lift scenes stiffen the model's finger position servos (gymnasium-robotics tunes
     them for in-hand reorientation: kp 1 N m/rad) and give its collision geoms the
     MANO-like hand's contact model (condim 4, torsional friction 0.01); the servos keep
-    the model's force limits (0.7-2.4 N m). Measured with the scripted controller on the
-    72 bundled default grasps: 44 % held with the model's own settings, 72 % with kp 5,
-    78 % adding the contact model (``benchmarks/physics_settings.py --hand shadow``).
+    the model's force limits (0.7-2.4 N m). kp 15 as for the MANO-like hand: on the DexYCB
+    labels 46.8 % held with kp 5 (object-aware fits), 52.9 % with kp 15 (the same with 30).
 
     Args:
         fits: Precomputed fits by grasp id (optional).
@@ -164,6 +183,8 @@ class ShadowLiftHand(LiftHand):
             only; 4 adds torsional friction); None keeps the model's (3 and 4 mixed).
         torsional_friction: Torsional friction of the hand's collision geoms (m); None keeps
             the model's (0.005).
+        fit_with_object: Retarget with the object's hulls (the penetration loss) instead
+            of the keypoints alone.
     """
 
     name = "shadow"
@@ -178,6 +199,17 @@ class ShadowLiftHand(LiftHand):
         "robot0:thproximal", "robot0:thmiddle", "robot0:thdistal",
     )  # fmt: skip
     wrist_body = shadow_c.WRIST_BODY
+    # Links as in link_bodies; qpos: FFJ3-1, MFJ3-1, RFJ3-1, LFJ4-1, THJ4-0 (each finger's
+    # J0 follows its J1 through the model's tendon coupling and has no actuator).
+    digits = MappingProxyType(
+        {
+            "thumb": ((14, 15, 16), (23, 24, 25, 26, 27)),
+            "index": ((1, 2, 3), (6, 7, 8)),
+            "middle": ((4, 5, 6), (10, 11, 12)),
+            "ring": ((7, 8, 9), (14, 15, 16)),
+            "pinky": ((10, 11, 12, 13), (18, 19, 20, 21)),
+        }
+    )
 
     def __init__(
         self,
@@ -186,10 +218,12 @@ class ShadowLiftHand(LiftHand):
         wrist_scale_m: float = 0.02,
         wrist_rot_scale: float = 0.1,
         finger_scale: float = 0.25,
-        finger_kp: float | None = 5.0,
+        finger_kp: float | None = 15.0,
         condim: int | None = 4,
         torsional_friction: float | None = 0.01,
+        fit_with_object: bool = False,
     ) -> None:
+        self.fit_with_object = bool(fit_with_object)
         if finger_kp is not None and not finger_kp > 0:
             raise SemGraspError(f"finger_kp must be > 0 N m/rad, got {finger_kp!r}")
         if condim not in (None, 1, 3, 4, 6):
@@ -243,7 +277,7 @@ class ShadowLiftHand(LiftHand):
 
         fit = self.fits.get(grasp.id)
         if fit is None:
-            hulls = [np.asarray(h.vertices) for h in asset.hulls]
+            hulls = [np.asarray(h.vertices) for h in asset.hulls] if self.fit_with_object else None
             (fit,) = retarget.to_shadow([grasp], object=hulls)
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, np.asarray(R, dtype=float).ravel())

@@ -29,6 +29,7 @@ from scipy.spatial.transform import Rotation
 
 from semgrasp_env import objects
 from semgrasp_env._headless import launch_viewer
+from semgrasp_env.envs.grasp_close import CloseConfig, preshape_qpos, press_offsets
 from semgrasp_env.envs.hands import HandReference, LiftHand
 from semgrasp_env.envs.mujoco_warnings import install_warning_handler
 from semgrasp_env.envs.observation import observation_layout
@@ -49,7 +50,7 @@ from semgrasp_env.grasp_io import load_grasps
 from semgrasp_env.mano.kinematics import palm_normal
 from semgrasp_env.paths import asset_path
 
-__all__ = ["CLEARANCE_M", "CONTACT_DISTANCE_M", "LiftEnv", "Placement"]
+__all__ = ["CLEARANCE_M", "CONTACT_DISTANCE_M", "LiftEnv", "Placement", "ReleaseState"]
 
 #: Gap between the table top and the lowest point of object and hand-at-reference (m).
 CLEARANCE_M = 0.001
@@ -69,6 +70,11 @@ class Placement(NamedTuple):
         wrist_rotation: World rotation (3, 3) of the wrist body at the reference.
         wrist_position: World position (3,) of the wrist body at the reference.
         goal_keypoints: The hand's keypoint sites at the reference, object frame (K, 3).
+        open_qpos: The open hand of the approach (world qpos, reference wrist): fingers
+            flat, the thumb opened away from the object (:func:`~semgrasp_env.envs.
+            grasp_close.preshape_qpos`).
+        press: qpos offsets of the press past the reference (:func:`~semgrasp_env.envs.
+            grasp_close.press_offsets`; 0 for digits off the object).
     """
 
     scene: LiftScene
@@ -79,6 +85,27 @@ class Placement(NamedTuple):
     wrist_rotation: NDArray[np.float64]
     wrist_position: NDArray[np.float64]
     goal_keypoints: NDArray[np.float64]
+    open_qpos: NDArray[np.float64]
+    press: NDArray[np.float64]
+
+
+#: What :class:`ReleaseState` holds: qpos, qvel, actuator state, warm start, controls,
+#: applied forces, mocap poses and the weld's activity (mj_getState's "integration" set).
+_RELEASE_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+class ReleaseState(NamedTuple):
+    """The simulation at the end of the close, just before the object is released.
+
+    Attributes:
+        grasp_index: The grasp of the episode.
+        state: ``mujoco.mj_getState(model, data, state, mjSTATE_INTEGRATION)`` of the
+            scene (restore with ``mj_setState``): the grasp the hand formed, with the
+            controls it was holding it with.
+    """
+
+    grasp_index: int
+    state: NDArray[np.float64]
 
 
 def _resolve_grasps(grasps) -> list[ReferenceGrasp]:
@@ -112,6 +139,8 @@ class LiftEnv(gym.Env, EzPickle):
         width: Width of rendered frames (px).
         height: Height of rendered frames (px).
         physics: MuJoCo settings; None for the measured defaults.
+        grasp_close: Settings of the scripted close (the thumb's pre-shape and the press;
+            :mod:`~semgrasp_env.envs.grasp_close`); None for the measured defaults.
         keypoint_weight: Weight of :meth:`reward_keypoints`.
         pose_weight: Weight of :meth:`reward_pose`.
         contact_weight: Weight of :meth:`reward_contact`.
@@ -136,6 +165,7 @@ class LiftEnv(gym.Env, EzPickle):
         width: int = 480,
         height: int = 360,
         physics: PhysicsConfig | None = None,
+        grasp_close: CloseConfig | None = None,
         keypoint_weight: float = 1.0,
         pose_weight: float = 0.5,
         contact_weight: float = 0.5,
@@ -157,6 +187,7 @@ class LiftEnv(gym.Env, EzPickle):
             width=width,
             height=height,
             physics=physics,
+            grasp_close=grasp_close,
             keypoint_weight=keypoint_weight,
             pose_weight=pose_weight,
             contact_weight=contact_weight,
@@ -174,6 +205,7 @@ class LiftEnv(gym.Env, EzPickle):
         self.grasps = _resolve_grasps(grasps)
         self.protocol = Protocol(name=protocol, lift_height=lift_height)
         self.physics = physics or PhysicsConfig()
+        self.close_config = grasp_close or CloseConfig()
         self.object_mass = object_mass
         self.friction = friction
         self.slide_threshold = slide_threshold
@@ -197,6 +229,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._scenes: dict[str, LiftScene] = {}
         self._assets: dict[str, objects.ObjectAsset] = {}
         self._references: dict[int, tuple] = {}
+        self.release_state: ReleaseState | None = None  # set at each release
         self._renderer: mujoco.Renderer | None = None
         self._viewer = None
         self._scene = self._scene_for(self.grasps[0].object)
@@ -227,7 +260,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._phase_names = self.protocol.phases
         # The protocol's schedule at every step (index: steps taken), computed once.
         self._schedules = [self.protocol.schedule(k * self.dt) for k in range(self.max_steps + 1)]
-        self._blends = np.array([[x.approach, x.close, x.lift] for x in self._schedules])
+        self._blends = np.array([[x.approach, x.close, x.press, x.lift] for x in self._schedules])
 
     # ------------------------------------------------------------------ construction
     def _make_hand(self) -> LiftHand:
@@ -296,7 +329,16 @@ class LiftEnv(gym.Env, EzPickle):
                 if dist < CONTACT_DISTANCE_M:
                     near[scene.link_of_geom[g]] = 1.0
                     break
-        placed = Placement(scene, R, t, ref, near, wrist_rot, wrist_pos, goal)
+        # The close (grasp_close.py): press offsets at the reference, then the open hand.
+        mujoco.mj_comPos(m, d)
+        args = (m, d, scene.link_of_geom, scene.object_geoms, self.hand.digits)
+        press = press_offsets(*args, scene.hand_qvel, self.close_config)
+        joint_range = m.jnt_range[m.dof_jntid[scene.hand_qvel]]
+        open_qpos = preshape_qpos(
+            *args, scene.hand_qpos, scene.hand_qvel, qpos, self.hand.open_qpos(qpos),
+            self.hand.opposing_digits, joint_range, self.close_config,
+        )  # fmt: skip
+        placed = Placement(scene, R, t, ref, near, wrist_rot, wrist_pos, goal, open_qpos, press)
         self._references[index] = placed
         return placed
 
@@ -328,8 +370,9 @@ class LiftEnv(gym.Env, EzPickle):
         self._ref_fingers = ref.qpos[6:]
         self._ref_contacts = near
         self._n_ref_contacts = float(near.sum())
-        self._open = self.hand.open_qpos(ref.qpos)
+        self._open = placed.open_qpos
         self._closing = ref.qpos - self._open
+        self._press = placed.press
         self._up = np.array([0.0, 0.0, 1.0])
 
         mujoco.mj_resetData(m, d)
@@ -355,6 +398,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._q, self._qd = d.qpos[scene.finger_qpos], d.qvel[scene.finger_qvel]
         self._sd = d.sensordata[scene.sensors]
         self._released = False
+        self.release_state: ReleaseState | None = None
         self._formation_error = math.nan
         self._rel_traj: list[NDArray] = []
         self._z_traj: list[float] = []
@@ -377,13 +421,14 @@ class LiftEnv(gym.Env, EzPickle):
         """The scripted hand targets of the whole episode, one row per step (qpos, the
         wrist-target mocap position read by the wrist-error sensors, and actuator controls).
 
-        Fingers blend from open to the reference as the close phase goes; the wrist starts
+        Fingers blend from the open hand (``Placement.open_qpos``) to the reference as the
+        close phase goes, then on by the press (``Placement.press``); the wrist starts
         ``backoff_m`` above the reference (the palm faces down, so the negative palm normal
         is +z) and, in the semgrasp protocol, rises ``lift_height`` during the lift. The
         wrist slides are translations along the world axes.
         """
-        approach, close, lift = self._blends.T
-        q = self._open + close[:, None] * self._closing
+        approach, close, press, lift = self._blends.T
+        q = self._open + close[:, None] * self._closing + press[:, None] * self._press
         q[:, :6] = self._ref.qpos[:6]
         q[:, 2] += self.protocol.backoff_m * approach
         if self.protocol.name == "semgrasp":
@@ -409,6 +454,10 @@ class LiftEnv(gym.Env, EzPickle):
             # How far the hand is from the reference grasp when the close ends: the mean
             # keypoint distance of the last observation (reported, not judged).
             self._formation_error = self._kp_dist
+            # The formed grasp, for the simulation displacement (scoring.physical).
+            state = np.empty(mujoco.mj_stateSize(m, _RELEASE_STATE))
+            mujoco.mj_getState(m, d, state, _RELEASE_STATE)
+            self.release_state = ReleaseState(self._grasp_index, state)
             d.eq_active[scene.weld] = 0
             self._released = True
         if self.protocol.name == "dgrasp":

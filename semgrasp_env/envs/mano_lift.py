@@ -1,4 +1,4 @@
-"""``SemGrasp/MANOLift-v0``: the lift test with the MANO-like hand."""
+"""``SemGrasp/MANOLift-v1``: the lift test with the MANO-like hand."""
 
 from __future__ import annotations
 

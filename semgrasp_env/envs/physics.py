@@ -38,7 +38,10 @@ class PhysicsConfig:
         impratio: Ratio of frictional to normal constraint impedance (>1 reduces slip).
         iterations: Main solver iterations.
         ls_iterations: Line-search iterations.
-        noslip_iterations: Extra no-slip solver iterations (0: off).
+        noslip_iterations: Extra no-slip solver iterations (0: off). 5 by default: MuJoCo's
+            soft friction lets a held object creep, which failed 15 of D-Grasp's 376 DexYCB
+            labels as "slid" (6 with no-slip; lift success 67.3 -> 69.9 %), at ~35 % of the
+            simulation speed.
         integrator: "euler", "implicitfast" or "implicit".
         jacobian: Constraint Jacobian storage, "sparse", "dense" or "auto" (MuJoCo's
             default: dense below 60 DoF, which both hands are). Sparse simulates the same
@@ -53,7 +56,7 @@ class PhysicsConfig:
     impratio: float = 10.0
     iterations: int = 50
     ls_iterations: int = 20
-    noslip_iterations: int = 0
+    noslip_iterations: int = 5
     integrator: str = "implicitfast"
     jacobian: str = "sparse"
     table_friction: float = 0.8

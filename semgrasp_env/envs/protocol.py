@@ -29,6 +29,8 @@ class Schedule(NamedTuple):
         progress: Progress through the current phase, in [0, 1].
         approach: Remaining share of the back-off (1 at the start, 0 once at the reference).
         close: Share of the finger closing (0 open, 1 at the reference).
+        press: Share of the press past the reference (0 before, 1 once pressing; see
+            :mod:`semgrasp_env.envs.grasp_close`).
         lift: Share of the lift (semgrasp) or of the table drop (dgrasp), in [0, 1].
         released: Whether the object has been released.
         done: Whether the protocol is over.
@@ -38,6 +40,7 @@ class Schedule(NamedTuple):
     progress: float
     approach: float
     close: float
+    press: float
     lift: float
     released: bool
     done: bool
@@ -109,8 +112,9 @@ class Protocol:
                 break
             start += d
         approach = 1.0 - _smooth(progress) if phase == 0 else 0.0
-        # Fingers reach the reference at 70 % of the close phase, then settle.
+        # Fingers reach the reference at 70 % of the close phase, then press on.
         close = 0.0 if phase == 0 else (_smooth(progress / 0.7) if phase == 1 else 1.0)
+        press = 0.0 if phase == 0 else (_smooth((progress - 0.7) / 0.3) if phase == 1 else 1.0)
         lift = _smooth(progress) if phase == 2 else (1.0 if phase == 3 else 0.0)
         done = t >= self.duration - 1e-9
-        return Schedule(phase, progress, approach, close, lift, phase >= 2, done)
+        return Schedule(phase, progress, approach, close, press, lift, phase >= 2, done)

@@ -1,4 +1,4 @@
-"""``SemGrasp/ShadowLift-v0``: the lift test with the Shadow hand, retargeted from MANO."""
+"""``SemGrasp/ShadowLift-v1``: the lift test with the Shadow hand, retargeted from MANO."""
 
 from __future__ import annotations
 
@@ -15,9 +15,9 @@ class ShadowLiftEnv(LiftEnv):
     """Lift a reference grasp with the Shadow hand on a floating wrist (24 actuators).
 
     Each MANO grasp is retargeted to the Shadow hand by keypoint fitting
-    (:func:`retarget.to_shadow`, joint-limit loss, coupling, penetration loss against the
-    object's hulls) once per grasp and cached; or pass the fits written by
-    ``semgrasp-env retarget GRASPS --out FITS`` as ``fits``.
+    (:func:`retarget.to_shadow`: joint-limit loss, coupling; from the keypoints alone, as
+    ``semgrasp-env retarget`` fits, unless ``fit_with_object``) once per grasp and cached;
+    or pass the fits written by ``semgrasp-env retarget GRASPS --out FITS`` as ``fits``.
 
     Args:
         grasps: As for :class:`~semgrasp_env.envs.lift_env.LiftEnv`.
@@ -25,6 +25,8 @@ class ShadowLiftEnv(LiftEnv):
             grasps without a fit are retargeted on the fly.
         finger_kp: Position gain of the finger actuators (N m/rad); None keeps the Shadow
             model's 1 (see :class:`~semgrasp_env.envs.hands.ShadowLiftHand`).
+        fit_with_object: Retarget with the object's hulls as well (a penetration loss; the
+            ``-v0`` behaviour).
         condim: Contact dimensionality of the hand's collision geoms; None keeps the model's.
         torsional_friction: Torsional friction of the hand's collision geoms (m); None keeps
             the model's.
@@ -36,9 +38,10 @@ class ShadowLiftEnv(LiftEnv):
         grasps=None,
         *,
         fits: str | os.PathLike | None = None,
-        finger_kp: float | None = 5.0,
+        finger_kp: float | None = 15.0,
         condim: int | None = 4,
         torsional_friction: float | None = 0.01,
+        fit_with_object: bool = False,
         **kwargs,
     ) -> None:
         check_kwargs(locals())  # fits and the grip settings; LiftEnv checks the rest
@@ -47,6 +50,7 @@ class ShadowLiftEnv(LiftEnv):
             "finger_kp": finger_kp,
             "condim": condim,
             "torsional_friction": torsional_friction,
+            "fit_with_object": fit_with_object,
         }
         super().__init__(grasps, **kwargs)
         self._ezpickle_kwargs["fits"] = fits

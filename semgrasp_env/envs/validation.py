@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semgrasp_env._headless import has_display
+from semgrasp_env.envs.grasp_close import CloseConfig
 from semgrasp_env.envs.physics import PhysicsConfig
 from semgrasp_env.envs.protocol import PROTOCOLS
 from semgrasp_env.errors import ActionError, ConfigError, ResetNeededError
@@ -133,6 +134,10 @@ _CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
         lambda v: v is None or isinstance(v, PhysicsConfig),
         "a semgrasp_env.envs.physics.PhysicsConfig(...), or None for the measured defaults",
     ),
+    "grasp_close": (
+        lambda v: v is None or isinstance(v, CloseConfig),
+        "a semgrasp_env.envs.grasp_close.CloseConfig(...), or None for the measured defaults",
+    ),
     "keypoint_weight": _WEIGHT,
     "pose_weight": _WEIGHT,
     "contact_weight": _WEIGHT,
@@ -140,12 +145,12 @@ _CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "lift_weight": _WEIGHT,
     "slide_weight": _WEIGHT,
     "success_weight": _WEIGHT,
-    # MANOLift-v0
+    # MANOLift-v1
     "hand_config": (
         lambda v: v is None or isinstance(v, ManoHandConfig),
         "a semgrasp_env.mano.model.ManoHandConfig(...), or None for the measured defaults",
     ),
-    # ShadowLift-v0
+    # ShadowLift-v1
     "fits": (
         lambda v: v is None or isinstance(v, (str, os.PathLike)),
         "the path of a fits file written by `semgrasp-env retarget`, or None",
@@ -155,6 +160,7 @@ _CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
         lambda v: v is None or (_is_int(v) and v in (1, 3, 4, 6)),
         "1, 3, 4 or 6, or None to keep the model's",
     ),
+    "fit_with_object": (lambda v: isinstance(v, bool), "True or False"),
     "torsional_friction": (
         _optional(_real(0.0, low_open=False)),
         "a finite torsional friction >= 0 m, or None to keep the model's",

@@ -1,7 +1,7 @@
 """The MANO hand: exact forward kinematics and a MANO-like MuJoCo hand."""
 
 from semgrasp_env.mano.constants import (
-    FINGERTIP_OFFSET_M,
+    FINGERTIP_OFFSET_LOCAL_M,
     JOINT_NAMES,
     JOINT_RANGES,
     KEYPOINT_NAMES,
@@ -15,7 +15,7 @@ from semgrasp_env.mano.model import ManoHandConfig, hand_model, hand_spec
 from semgrasp_env.mano.pose import ManoRangeWarning, QposFit, from_qpos, qpos
 
 __all__ = [
-    "FINGERTIP_OFFSET_M",
+    "FINGERTIP_OFFSET_LOCAL_M",
     "JOINT_NAMES",
     "JOINT_RANGES",
     "KEYPOINT_NAMES",

@@ -19,7 +19,7 @@ import numpy as np
 
 __all__ = [
     "FINGERS",
-    "FINGERTIP_OFFSET_M",
+    "FINGERTIP_OFFSET_LOCAL_M",
     "HAND_JOINT_NAMES",
     "JOINT_NAMES",
     "JOINT_RANGES",
@@ -76,12 +76,20 @@ FINGERS = ("thumb", "index", "middle", "ring", "pinky")
 #: The last MANO joint of each finger (keypoint order), whose frame carries the tip.
 TIP_PARENT_JOINT = {"thumb": 15, "index": 3, "middle": 6, "ring": 12, "pinky": 9}
 
-#: Fingertip offsets beyond the last joint along the last bone (metres). The tip keypoint
-#: sits on the skin at the end of the finger: distal phalanx length plus pad, from the
-#: MANO rest skeleton's proportions (distal phalanx ~0.7-0.9x the middle phalanx).
-FINGERTIP_OFFSET_M = {
-    "thumb": 0.024, "index": 0.021, "middle": 0.022, "ring": 0.021, "pinky": 0.019
-}  # fmt: skip
+#: Fingertip keypoints in the frame of their finger's last joint (metres; at rest that
+#: frame has the MANO frame's axes): MANO's own fingertips, the mean-shape mesh vertices
+#: that DexYCB, OakInk, SemGrasp and manopth use as tips (thumb 745, index 317, middle
+#: 444, ring 556, pinky 673), which sit on the skin at the end of each finger. Read off
+#: D-Grasp's mean-shape MANO model (its DexYCB labels carry these points rigidly in the
+#: distal joint frames: the same offset in all 376 labels to 1e-7 m). They lie 38.2, 23.6,
+#: 31.7, 30.5 and 22.8 mm beyond the last joint, not only along the bone.
+FINGERTIP_OFFSET_LOCAL_M = {
+    "thumb": (-0.0315492, -0.0065266, 0.0204863),
+    "index": (-0.0232627, 0.0007179, 0.0040493),
+    "middle": (-0.0310300, -0.0014151, -0.0063715),
+    "ring": (-0.0292042, 0.0037421, -0.0080899),
+    "pinky": (-0.0195595, 0.0025908, -0.0114812),
+}
 
 #: Keypoint names in the 21-keypoint order.
 KEYPOINT_NAMES = (
@@ -124,14 +132,30 @@ def _deg(rows):
 # abduction ~20-30) and the anatomical limits of mano_pybullet's HandModel20 (spread
 # -20..20 to -40..20, flexion -10..90 at MCP, 0..100 at PIP/DIP), widened by 10-15 deg
 # because MANO fits put some motion on the off-anatomical axes (the MANO frame is not
-# each bone's frame). The thumb's bones run along (-x + z), so its flexion mixes x and z;
-# its ranges are wide on both and allow opposition at the CMC (thumb1).
+# each bone's frame); MCPs hyperextend to -40 deg. DIP joints extend passively to -30 deg
+# when a pad is pressed (the distal joint "breaks" in a firm pinch). The thumb's bones run
+# along (-x + z), so its flexion mixes x and z; its ranges are wide on both and allow
+# opposition at the CMC.
+# Real grasps (D-Grasp's 376 DexYCB training labels) go beyond the anatomical ranges only
+# on the ring and little fingers, whose bones are the furthest from the MANO axes: their
+# flexion shows as "twist" about x (little MCP down to -72 deg, PIP -62..44, DIP -36..-2;
+# ring PIP down to -37) and the little DIP extends to -37 deg. Those hinges span the data
+# plus 10-13 deg, so that no label is clipped (the anatomical ranges clipped 79 % of them).
 _FINGER = {
-    "mcp": [(-25, 25), (-30, 30), (-30, 100)],
-    "pip": [(-20, 20), (-15, 15), (-10, 115)],
-    "dip": [(-20, 20), (-15, 15), (-10, 100)],
+    "mcp": [(-25, 25), (-30, 30), (-40, 100)],
+    "pip": [(-20, 20), (-20, 20), (-10, 115)],
+    "dip": [(-20, 20), (-20, 20), (-30, 100)],
 }
-_PINKY_MCP = [(-25, 25), (-40, 30), (-30, 100)]
+_RING = {
+    "mcp": [(-35, 25), (-30, 30), (-40, 100)],
+    "pip": [(-50, 20), (-20, 20), (-10, 115)],
+    "dip": _FINGER["dip"],
+}
+_PINKY = {
+    "mcp": [(-85, 25), (-40, 40), (-40, 100)],
+    "pip": [(-75, 55), (-25, 20), (-10, 115)],
+    "dip": [(-45, 20), (-20, 20), (-50, 100)],
+}
 _THUMB = {
     "cmc": [(-60, 90), (-60, 60), (-60, 90)],
     "mcp": [(-40, 80), (-40, 40), (-40, 80)],
@@ -141,8 +165,8 @@ JOINT_RANGES = np.stack(
     [
         _deg(_FINGER["mcp"]), _deg(_FINGER["pip"]), _deg(_FINGER["dip"]),  # index
         _deg(_FINGER["mcp"]), _deg(_FINGER["pip"]), _deg(_FINGER["dip"]),  # middle
-        _deg(_PINKY_MCP), _deg(_FINGER["pip"]), _deg(_FINGER["dip"]),  # pinky
-        _deg(_FINGER["mcp"]), _deg(_FINGER["pip"]), _deg(_FINGER["dip"]),  # ring
+        _deg(_PINKY["mcp"]), _deg(_PINKY["pip"]), _deg(_PINKY["dip"]),  # pinky
+        _deg(_RING["mcp"]), _deg(_RING["pip"]), _deg(_RING["dip"]),  # ring
         _deg(_THUMB["cmc"]), _deg(_THUMB["mcp"]), _deg(_THUMB["ip"]),  # thumb
     ]
 )  # fmt: skip

@@ -3,7 +3,7 @@
 G_0 = [Rodrigues(global_orient) | J_0];
 G_i = G_parent(i) · [Rodrigues(theta_i) | J_i - J_parent(i)];
 joint i in the object frame is translation(G_i) + transl. Fingertips are rigid in the frame
-of their finger's last joint, ``FINGERTIP_OFFSET_M`` beyond it along the last rest bone.
+of their finger's last joint at ``FINGERTIP_OFFSET_LOCAL_M`` (MANO's own tip vertices).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from semgrasp_env.mano.constants import (
-    FINGERTIP_OFFSET_M,
+    FINGERTIP_OFFSET_LOCAL_M,
     KEYPOINT_TO_JOINT,
     PARENTS,
     REST_JOINTS,
@@ -31,12 +31,8 @@ __all__ = [
 
 
 def _tip_offsets() -> NDArray[np.float64]:
-    offsets = []
-    for finger in ("thumb", "index", "middle", "ring", "pinky"):
-        last = TIP_PARENT_JOINT[finger]
-        bone = REST_JOINTS[last] - REST_JOINTS[PARENTS[last]]
-        offsets.append(FINGERTIP_OFFSET_M[finger] * bone / np.linalg.norm(bone))
-    out = np.array(offsets)
+    fingers = ("thumb", "index", "middle", "ring", "pinky")
+    out = np.array([FINGERTIP_OFFSET_LOCAL_M[f] for f in fingers], dtype=float)
     out.flags.writeable = False
     return out
 

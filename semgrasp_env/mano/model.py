@@ -73,7 +73,13 @@ class ManoHandConfig:
 
     Attributes:
         finger_kp: Position gain of the finger hinges (N·m/rad).
-        finger_force: Actuator torque limit of the finger hinges (N·m).
+        finger_force: Torque limits of the four fingers' hinges at the MCP, PIP and DIP
+            joints (N·m; one number: the same at all three). Human strength: Purves & Berme
+            (J Biomed Eng 1980) measured up to 1.0 N·m at the index MCP and 0.6 N·m at the
+            PIP while subjects twisted a jar cap with ~100 N at the fingers; the DIP's
+            0.35 N·m scales the PIP's by the shorter lever.
+        thumb_force: Torque limits of the thumb's CMC, MCP and IP hinges (N·m), 1.5x the
+            fingers' (the thumb opposes them all in a pinch).
         finger_armature: Armature of the finger hinges (kg·m²); keeps PD stable at dt 2 ms.
         wrist_kp: Position gain of the wrist slides (N/m).
         wrist_force: Force limit of the wrist slides (N).
@@ -87,8 +93,9 @@ class ManoHandConfig:
         gravcomp: Compensate gravity on every hand body.
     """
 
-    finger_kp: float = 2.0
-    finger_force: float = 1.5
+    finger_kp: float = 15.0
+    finger_force: float | tuple[float, float, float] = (1.0, 0.6, 0.35)
+    thumb_force: tuple[float, float, float] = (1.5, 1.0, 0.6)
     finger_armature: float = 1e-3
     wrist_kp: float = 2000.0
     wrist_force: float = 200.0
@@ -102,9 +109,21 @@ class ManoHandConfig:
     gravcomp: bool = True
 
     def __post_init__(self) -> None:
+        for name in ("finger_force", "thumb_force"):
+            value = getattr(self, name)
+            triple = (value,) * 3 if np.isscalar(value) else tuple(value)
+            if len(triple) != 3 or not all(
+                isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v > 0
+                for v in triple
+            ):
+                raise SemGraspError(
+                    f"ManoHandConfig.{name} must be a positive number or 3 positive numbers "
+                    f"(N·m), got {value!r}"
+                )
+            object.__setattr__(self, name, tuple(float(v) for v in triple))
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
-            if field.name in ("friction", "gravcomp", "condim"):
+            if field.name in ("friction", "gravcomp", "condim", "finger_force", "thumb_force"):
                 continue
             if not np.isfinite(value) or value <= 0:
                 raise SemGraspError(
@@ -229,8 +248,12 @@ def hand_spec(config: ManoHandConfig | None = None) -> mujoco.MjSpec:
         _add_position_actuator(spec, name, cfg.wrist_kp, cfg.wrist_force, cfg.dampratio)
     for name in WRIST_JOINT_NAMES[3:]:
         _add_position_actuator(spec, name, cfg.wrist_rot_kp, cfg.wrist_rot_force, cfg.dampratio)
-    for name, rng in zip(HAND_JOINT_NAMES, JOINT_RANGES.reshape(45, 2), strict=True):
-        _add_position_actuator(spec, name, cfg.finger_kp, cfg.finger_force, cfg.dampratio, rng)
+    for k, (name, rng) in enumerate(zip(HAND_JOINT_NAMES, JOINT_RANGES.reshape(45, 2),
+                                        strict=True)):  # fmt: skip
+        joint = k // 3 + 1  # MANO joint 1..15; thumb 13..15
+        level = (joint - 1) % 3  # MCP/CMC, PIP/MCP, DIP/IP
+        force = (cfg.thumb_force if joint >= 13 else cfg.finger_force)[level]
+        _add_position_actuator(spec, name, cfg.finger_kp, force, cfg.dampratio, rng)
     return spec
 
 

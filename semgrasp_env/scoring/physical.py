@@ -10,10 +10,17 @@ the grasp pair placed as the lift test places it (palm facing the table, gravity
   voxel grid (``voxel_m`` pitch) as the voxel centres inside both an object hull and a hand
   geom;
 - simulation displacement (cm): how far the object's centre of mass moves in
-  ``displacement_s`` seconds under gravity while the hand is held at the reference, with
-  no table (None when that simulation goes unstable). The default duration is GraspTTA's
-  (35 PyBullet steps of 1/240 s, ~0.146 s), whose simulation displacement the SemGrasp
-  paper reports: a free fall covers 10.4 cm in that time.
+  ``displacement_s`` seconds under gravity, with no table, while the hand holds the grasp
+  *as it formed it*: the simulation at the end of the lift test's close (the object still
+  held, the digits pressing; :class:`~semgrasp_env.envs.lift_env.ReleaseState`), then the
+  object released and the hand's servos kept at their targets (None when that simulation
+  goes unstable). The default duration is GraspTTA's (35 PyBullet steps of 1/240 s,
+  ~0.146 s), whose simulation displacement the SemGrasp paper reports: a free fall covers
+  10.4 cm in that time. GraspTTA holds its hand mesh static at the grasp as given; held
+  kinematically at the reference, the capsule hand of this package holds nothing of the
+  DexYCB labels (median 6.6 cm: a reference is a median 8 mm inside the object, and
+  being pushed out of that overlap the object falls), so the metric asks of the grasp
+  what the lift asks: that the hand, having closed, holds the object against gravity.
 
 :class:`PhysicalProbe` computes them for the grasps of a lift environment, reusing its
 compiled scenes on a separate ``MjData`` so the environment's own state is untouched.
@@ -160,11 +167,14 @@ class PhysicalProbe:
     """Physical metrics of the grasps of one lift environment.
 
     Args:
-        env: A lift environment (``SemGrasp/MANOLift-v0`` etc., possibly wrapped).
+        env: A lift environment (``SemGrasp/MANOLift-v1`` etc., possibly wrapped).
         config: Metric settings.
 
     Call :meth:`measure` *between* episodes (it computes the grasp's placement, which the
-    environment caches and reuses at its next reset).
+    environment caches and reuses at its next reset); pass the episode's release state
+    (``env.unwrapped.release_state``) to measure the displacement of the grasp that
+    episode formed, else the probe resets the environment to the grasp and runs the
+    scripted close itself (zero actions).
     """
 
     def __init__(self, env, config: MetricsConfig | None = None) -> None:
@@ -209,8 +219,15 @@ class PhysicalProbe:
         scene, data = self.reference_data(index)
         return 100.0 * penetration_depth(scene.model, data, scene.hand_geoms, scene.object_geoms)
 
-    def measure(self, index: int) -> PhysicalMetrics:
-        """Return the :class:`PhysicalMetrics` of grasp ``index`` of the environment."""
+    def measure(self, index: int, release=None) -> PhysicalMetrics:
+        """Return the :class:`PhysicalMetrics` of grasp ``index`` of the environment.
+
+        Args:
+            index: The grasp.
+            release: The :class:`~semgrasp_env.envs.lift_env.ReleaseState` of an episode of
+                this grasp (its displacement is measured from there); None: run the
+                scripted close of the grasp first (it resets the environment).
+        """
         scene, R, t, ref = self._reference(index)
         data, solids = self._state(scene)
         self._pose(scene, data, R, t, ref)
@@ -219,20 +236,36 @@ class PhysicalProbe:
         volume = intersection_volume(
             solids, data, scene.hand_geoms, scene.object_geoms, self.config.voxel_m, pairs=pairs
         )
-        return PhysicalMetrics(100.0 * depth, 1e6 * volume, self._displacement(scene, data, ref))
+        if release is None or release.grasp_index != index:
+            release = self.scripted_release(index)
+        return PhysicalMetrics(100.0 * depth, 1e6 * volume, self._displacement(scene, release))
 
-    def _displacement(self, scene, data, ref) -> float | None:
+    def scripted_release(self, index: int):
+        """The :class:`~semgrasp_env.envs.lift_env.ReleaseState` of grasp ``index`` under
+        the scripted close (zero actions): resets the environment to the grasp and steps
+        it to the release."""
+        env = self.env
+        env.reset(options={"grasp_index": index})
+        zero = np.zeros(env.action_space.shape, dtype=np.float32)
+        while env.release_state is None:
+            _, _, terminated, truncated, _ = env.step(zero)
+            if terminated or truncated:
+                break
+        return env.release_state
+
+    def _displacement(self, scene, release) -> float | None:
+        if release is None:  # the episode ended before its release (unstable)
+            return None
         m = scene.model
+        data = self._state(scene)[0]
+        mujoco.mj_setState(m, data, release.state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        data.eq_active[scene.weld] = 0  # released
         data.mocap_pos[scene.table_mocap] = [0.0, 0.0, -10.0]  # no table
         mujoco.mj_forward(m, data)
         body = scene.object_body
         start = data.xipos[body].copy()
         warnings0 = scene.warning_count(data)
-        hq, hv = scene.hand_qpos, scene.hand_qvel
-        for _ in range(max(1, round(self.config.displacement_s / m.opt.timestep))):
-            data.qpos[hq] = ref.qpos
-            data.qvel[hv] = 0.0
-            mujoco.mj_step(m, data)
+        mujoco.mj_step(m, data, nstep=max(1, round(self.config.displacement_s / m.opt.timestep)))
         mujoco.mj_kinematics(m, data)
         warnings = scene.warning_count(data)
         moved = float(np.linalg.norm(data.xipos[body] - start))

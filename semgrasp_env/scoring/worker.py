@@ -222,11 +222,16 @@ class Worker:
         start = time.perf_counter()
         try:
             local = slot.local[index]
+            result = run_episode(
+                slot.env, slot.policy, local, job.seed + trial, deterministic=job.deterministic
+            )
             metrics = None
             if slot.probe is not None:
                 key = (hand, index)
                 if key not in self._metrics:
-                    self._metrics[key] = slot.probe.measure(local)
+                    # The displacement of the grasp this (first) episode formed.
+                    release = slot.env.unwrapped.release_state
+                    self._metrics[key] = slot.probe.measure(local, release=release)
                 metrics = self._metrics[key]
             given = None
             if slot.given is not None:
@@ -243,9 +248,6 @@ class Worker:
                         metrics.penetration_cm if mano else slot.given.penetration_cm(local)
                     )
                 given = self._given[index]
-            result = run_episode(
-                slot.env, slot.policy, local, job.seed + trial, deterministic=job.deterministic
-            )
         except Exception as exc:
             logger.error(
                 "grasp %r (%s, trial %d) failed:\n%s",

@@ -35,7 +35,7 @@ class LiftCheck:
 
     Args:
         seed: Episode seed of the first grasp (grasp ``i`` uses ``seed + i``).
-        squeeze: The scripted controller's squeeze (its default, 0.3, when None).
+        squeeze: The scripted controller's squeeze (its default, 0, when None).
         object_mass: Object mass (kg); None keeps the object's own.
         physics: MuJoCo settings of the lift scene; None for the environment's defaults.
     """

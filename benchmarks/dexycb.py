@@ -1,0 +1,276 @@
+"""Real human grasps: lift success on D-Grasp's DexYCB labels, both hands, scripted and PPO.
+
+DexYCB recorded real people grasping YCB objects; D-Grasp ships MANO fits of the frame at
+which each object started to move (the grasp was already lifting it). A verdict that is
+right about real grasps lifts most of them and fails broken copies of them. This script
+imports a label file (``semgrasp-env import dgrasp``: grasps + registered ``ycb_*``
+objects), scores it through ``score_grasps`` (the CLI's path) and prints, side by side:
+
+- per hand (mano, shadow) and policy (scripted; the shipped PPO policy): lift success at
+  0.3 kg (the SemGrasp lift test's mass) and at the objects' real masses;
+- the broken copies, at 0.3 kg: fingers opened half way (``perturb(finger_open=0.5)``)
+  and the wrist 3 cm back along the negative palm normal (``direction="back"``);
+- each figure for the two halves of a split by object (A: objects 0, 2, 4, ... in name
+  order; B: the others; settings were developed on the whole training file, so report
+  both) and for all labels;
+- the simulation displacement (scripted, 0.3 kg): median and quartiles, cm;
+- reference lines: D-Grasp's all-object policy holds 77.7 % of these training labels in
+  its table-drop test (RaiSim, ~4.4e8 training steps); the SemGrasp paper's static test
+  gives ground-truth grasps a displacement of 0.94 cm.
+
+    .venv/bin/python benchmarks/dexycb.py                 # the training labels in ../shared
+    .venv/bin/python benchmarks/dexycb.py --labels dexycb_test_labels.pkl --meshes DIR
+    .venv/bin/python benchmarks/dexycb.py --hand mano --policy scripted --no-broken
+    .venv/bin/python benchmarks/dexycb.py --levers      # what each setting of v1 buys
+
+``--levers`` runs the scripted MANO-like hand (0.3 kg) with one setting of the ``-v1``
+physics or close turned back at a time (and the broken copies for the ones that repair
+grasps): the measurement behind each default (``ManoHandConfig``, ``CloseConfig``,
+``PhysicsConfig``).
+
+Objects are registered in the user registry (``$SEMGRASP_ENV_DATA``); the first run
+decomposes the 20 YCB meshes (minutes), later runs reuse them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "data" / "dgrasp-dexycb"
+
+#: Figures the results are read against.
+DGRASP_TRAIN_SUCCESS = 0.777
+SEED_GT_DISPLACEMENT_CM = 0.94
+#: The targets of the real-grasps issue (training labels).
+TARGETS = {"mano": 0.80, "shadow": 0.70, "broken": 0.10, "displacement_cm": 2.0}
+
+
+def _rate(records, ids) -> tuple[float, int]:
+    picked = [r["success"] for r in records if r["id"] in ids]
+    return (float(np.mean(picked)) if picked else float("nan")), len(picked)
+
+
+def _cell(records, halves) -> str:
+    parts = []
+    for ids in halves:
+        rate, _n = _rate(records, ids)
+        parts.append(f"{100 * rate:5.1f}")
+    return " / ".join(parts)
+
+
+#: --levers: name -> (MANOLiftEnv kwargs builder, run the broken copies too).
+def _levers():
+    from semgrasp_env.envs.grasp_close import CloseConfig
+    from semgrasp_env.envs.physics import PhysicsConfig
+    from semgrasp_env.mano.model import ManoHandConfig
+
+    return {
+        "v1 defaults": ({}, True),
+        "v0 servos (kp 2, 1.5 N m at every hinge)": (
+            {"hand_config": ManoHandConfig(finger_kp=2.0, finger_force=1.5, thumb_force=1.5)},
+            False,
+        ),
+        "finger kp 10": ({"hand_config": ManoHandConfig(finger_kp=10.0)}, False),
+        "finger kp 25": ({"hand_config": ManoHandConfig(finger_kp=25.0)}, False),
+        "torque limits x1.5": (
+            {
+                "hand_config": ManoHandConfig(
+                    finger_force=(1.5, 0.9, 0.525), thumb_force=(2.25, 1.5, 0.9)
+                )
+            },
+            False,
+        ),
+        "hand friction 1.5": ({"hand_config": ManoHandConfig(friction=(1.5, 0.01, 1e-4))}, False),
+        "no press": ({"grasp_close": CloseConfig(press_m=0.0)}, True),
+        "press 8 mm": ({"grasp_close": CloseConfig(press_m=0.008)}, False),
+        "press 18 mm": ({"grasp_close": CloseConfig(press_m=0.018)}, False),
+        "press reach 8 mm": ({"grasp_close": CloseConfig(press_reach_m=0.008)}, True),
+        "press reach 12 mm": ({"grasp_close": CloseConfig(press_reach_m=0.012)}, True),
+        "no thumb pre-shape (flat open hand)": (
+            {"grasp_close": CloseConfig(preshape_m=0.0)},
+            True,
+        ),
+        "no press, no pre-shape, ScriptedGrasp squeeze 0.3 (the v0 close)": (
+            {"grasp_close": CloseConfig(press_m=0.0, preshape_m=0.0), "squeeze": 0.3},
+            True,
+        ),
+        "no no-slip iterations": ({"physics": PhysicsConfig(noslip_iterations=0)}, False),
+    }
+
+
+def _lever_group(job):
+    """Worker: scripted episodes of one object's grasps under one lever."""
+    grasps, kwargs = job
+    from semgrasp_env.controllers import ScriptedGrasp
+    from semgrasp_env.envs.mano_lift import MANOLiftEnv
+    from semgrasp_env.scoring.episode import run_episode
+
+    kwargs = dict(kwargs)
+    squeeze = kwargs.pop("squeeze", 0.0)
+    env = MANOLiftEnv(grasps=grasps, object_mass=0.3, **kwargs)
+    policy = ScriptedGrasp(env, squeeze=squeeze)
+    out = [run_episode(env, policy, i, 0).success for i in range(len(grasps))]
+    env.close()
+    return out
+
+
+def _run_levers(grasps, broken, split, workers) -> None:
+    import multiprocessing
+
+    by_object: dict[str, list] = {}
+    for g in grasps:
+        by_object.setdefault(g.object, []).append(g)
+
+    def rate(batch, kwargs):
+        groups: dict[str, list] = {}
+        for g in batch:
+            groups.setdefault(g.object, []).append(g)
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            done = pool.map(_lever_group, [(gs, kwargs) for gs in groups.values()])
+        ok = {g.id: s for gs, res in zip(groups.values(), done, strict=True)
+              for g, s in zip(gs, res, strict=True)}  # fmt: skip
+        return ok
+
+    print("\nLevers (MANO-like hand, scripted, 0.3 kg): success A / B / all (%)")
+    print("| setting | labels | opened half way | wrist 3 cm back |")
+    print("| --- | --- | --- | --- |")
+    opened, back = broken["opened half way"], broken["wrist 3 cm back"]
+    source = {c.id: g.id for copies in (opened, back) for c, g in zip(copies, grasps,
+                                                                       strict=True)}  # fmt: skip
+    for name, (kwargs, with_broken) in _levers().items():
+        t0 = time.perf_counter()
+        ok = rate(grasps, kwargs)
+        cells = [_halves(ok, split, lambda i: i)]
+        for copies in (opened, back):
+            if with_broken:
+                okc = rate(copies, kwargs)
+                cells.append(_halves(okc, split, lambda i: source[i]))
+            else:
+                cells.append("")
+        print(f"| {name} | {' | '.join(cells)} |  <!-- {time.perf_counter() - t0:.0f} s -->",
+              flush=True)  # fmt: skip
+
+
+def _halves(ok: dict, split, source) -> str:
+    parts = []
+    for ids in split:
+        picked = [s for i, s in ok.items() if source(i) in ids]
+        parts.append(f"{100 * np.mean(picked):.1f}" if picked else "-")
+    return " / ".join(parts)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--labels", default=str(SHARED / "dexycb_train_labels.pkl"))
+    parser.add_argument("--meshes", default=str(SHARED / "meshes"))
+    parser.add_argument("--hand", choices=("mano", "shadow", "both"), default="both")
+    parser.add_argument("--policy", choices=("scripted", "ppo", "both"), default="both")
+    parser.add_argument("--no-broken", action="store_true", help="skip the broken copies")
+    parser.add_argument("--no-real-mass", action="store_true", help="skip the real masses")
+    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--out", default=None, help="keep the grasp file and scoring folders")
+    parser.add_argument("--levers", action="store_true", help="the v1 settings one at a time")
+    args = parser.parse_args()
+
+    labels = Path(args.labels)
+    if not labels.is_file():
+        print(f"no label file at {labels}: pass --labels (D-Grasp's dexycb_*_labels.pkl)")
+        return 0
+
+    from semgrasp_env import score_grasps
+    from semgrasp_env.importers import import_dgrasp
+    from semgrasp_env.synthesis import perturb
+
+    out = Path(args.out or tempfile.mkdtemp(prefix="dexycb-bench-"))
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    imported = import_dgrasp(labels, args.meshes, out / "labels.npz", overwrite=True)
+    grasps = imported.grasps
+    objects = sorted(imported.objects)
+    half = {o: i % 2 for i, o in enumerate(objects)}
+    split = [
+        {g.id for g in grasps if half[g.object] == 0},
+        {g.id for g in grasps if half[g.object] == 1},
+        {g.id for g in grasps},
+    ]
+    print(f"{labels.name}: {len(grasps)} grasps of {len(objects)} objects (import "
+          f"{time.perf_counter() - start:.0f} s); split A = {', '.join(objects[0::2])}; "
+          f"B = {', '.join(objects[1::2])}")  # fmt: skip
+    broken = {
+        "opened half way": perturb(grasps, finger_open=0.5, seed=0),
+        "wrist 3 cm back": perturb(grasps, translation_m=0.03, direction="back", seed=0),
+    }
+
+    if args.levers:
+        import os
+
+        _run_levers(grasps, broken, split, args.workers or len(os.sched_getaffinity(0)))
+        return 0
+
+    def split_of(copies):
+        by_source = {c.id: g.id for c, g in zip(copies, grasps, strict=True)}
+        return [{c for c, g in by_source.items() if g in ids} for ids in split]
+
+    hands = ("mano", "shadow") if args.hand == "both" else (args.hand,)
+    policies = ("scripted", "ppo") if args.policy == "both" else (args.policy,)
+    rows = []
+    displacement = None
+    for hand in hands:
+        for policy in policies:
+            name = "scripted" if policy == "scripted" else hand  # the shipped PPO policy
+            runs = [("labels, 0.3 kg", grasps, {"object_mass": 0.3}, split)]
+            if not args.no_real_mass:
+                runs.append(("labels, real masses", grasps, {}, split))
+            if not args.no_broken:
+                for label, copies in broken.items():
+                    runs.append((label + ", 0.3 kg", copies, {"object_mass": 0.3},
+                                 split_of(copies)))  # fmt: skip
+            for label, batch, env_kwargs, halves in runs:
+                metrics = policy == "scripted" and label == "labels, 0.3 kg"
+                t0 = time.perf_counter()
+                folder = out / f"{hand}-{policy}-{label.replace(' ', '_').replace(',', '')}"
+                summary = score_grasps(
+                    batch, folder, hand=hand, policy=name, workers=args.workers,
+                    metrics=metrics, pictures=0, env_kwargs=env_kwargs, progress=False,
+                )  # fmt: skip
+                lines = (folder / "results.jsonl").read_text().splitlines()
+                records = [r for r in map(json.loads, lines) if r["status"] == "scored"]
+                if metrics and hand == "mano":
+                    d = [r["displacement_cm"] for r in records if r.get("displacement_cm")]
+                    displacement = np.percentile(d, [25, 50, 75]) if d else None
+                formed = np.nanmedian([r.get("formation_error_m") or np.nan for r in records])
+                rows.append((hand, policy, label, _cell(records, halves),
+                             summary.get("n"), 100 * formed, time.perf_counter() - t0))  # fmt: skip
+                print(f"  {hand:6s} {policy:8s} {label:26s} A / B / all: {rows[-1][3]} %  "
+                      f"(formation error median {rows[-1][5]:.2f} cm; {rows[-1][6]:.0f} s)",
+                      flush=True)  # fmt: skip
+
+    print()
+    print("| hand | policy | set | success A / B / all (%) |")
+    print("| --- | --- | --- | --- |")
+    for hand, policy, label, cell, _n, _f, _s in rows:
+        print(f"| {hand} | {policy} | {label} | {cell} |")
+    if displacement is not None:
+        lo, mid, hi = displacement
+        print(f"\nsimulation displacement (MANO, scripted, 0.3 kg): median {mid:.2f} cm "
+              f"(quartiles {lo:.2f}-{hi:.2f})")  # fmt: skip
+    print(f"reference: D-Grasp's policy holds {100 * DGRASP_TRAIN_SUCCESS:.1f} % of its DexYCB "
+          f"training labels (RaiSim table drop); the SemGrasp paper's ground-truth "
+          f"displacement {SEED_GT_DISPLACEMENT_CM} cm")  # fmt: skip
+    print(f"targets: MANO scripted >= {100 * TARGETS['mano']:.0f} %, Shadow scripted >= "
+          f"{100 * TARGETS['shadow']:.0f} % (0.3 kg), broken copies <= "
+          f"{100 * TARGETS['broken']:.0f} %, displacement median <= "
+          f"{TARGETS['displacement_cm']} cm; {time.perf_counter() - start:.0f} s")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,230 @@
+"""How the scripted close takes a reference grasp: the thumb's pre-shape and the press.
+
+Real grasps are not exact: the MANO fits of DexYCB put a digit a median 2-4 mm inside the
+object and one in ten more than 1 cm inside or several mm off it. A position-controlled hand
+driven exactly onto such a reference presses where the fit happens to be deep and misses
+where it floats, and a copy of the flat hand's thumb lies across the object in one grasp
+in ten. Two rules make the close robust to that without repairing grasps that are wrong:
+
+- **Pre-shape** (:func:`preshape_qpos`): the hand opens as before (fingers flat), except
+  the opposing digit (the thumb), which opens *away from the object*: the reference thumb
+  moved ``preshape_m`` back from the object along its contact normal. The flat MANO thumb
+  lies beside the index finger, in the palm's plane, and at the wrist reference it is
+  inside the object for 10 % of the DexYCB labels; closing from there drives it through
+  the object (5 % of those labels held against 55 % of the others).
+- **Press** (:func:`press_offsets`): every digit whose closest link is within
+  ``press_reach_m`` of the object at the reference aims ``press_m`` further along the
+  contact normal, into the object (damped least squares on the digit's joints). Stopped on
+  the surface, the digit then pushes with its servo, capped by the joint's torque limit,
+  whatever the depth of the reference: what a hand does when it closes until contact and
+  squeezes. Digits further than ``press_reach_m`` keep their reference: a grasp whose
+  fingers are off the object is not closed for it.
+
+Both are computed once per grasp, at the reference, from the hand's collision geoms and the
+object's hulls (``mujoco.mj_geomDistance``) and Jacobians (``mujoco.mj_jac``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from semgrasp_env.errors import ConfigError
+
+__all__ = ["CloseConfig", "DigitContact", "digit_contacts", "preshape_qpos", "press_offsets"]
+
+#: Distances are searched up to this far from the object (m).
+_SEARCH_M = 0.08
+
+
+@dataclasses.dataclass(frozen=True)
+class CloseConfig:
+    """Settings of the scripted close (metres).
+
+    Attributes:
+        press_m: How far past the object's surface a pressing digit aims, along the
+            contact normal at the reference. 12 mm: the best of 8, 12 and 18 mm on the
+            DexYCB labels (``benchmarks/dexycb.py``).
+        press_reach_m: Digits whose closest link is within this distance of the object at
+            the reference press (penetrating ones included). 5 mm: wider reaches repair
+            copies whose fingers were opened half way (8 mm: 24 % of them held, 5 mm:
+            14 %) for one or two points of the originals.
+        preshape_m: How far from the object the thumb opens before the close.
+        damping: Damping of the least-squares step from a point motion to joint angles
+            (m²).
+    """
+
+    press_m: float = 0.012
+    press_reach_m: float = 0.005
+    preshape_m: float = 0.03
+    damping: float = 1e-4
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
+                raise ConfigError(
+                    f"CloseConfig.{field.name} must be a finite number >= 0, got {value!r}"
+                )
+        if self.press_reach_m > _SEARCH_M or self.preshape_m > _SEARCH_M:
+            raise ConfigError(f"press_reach_m and preshape_m must be <= {_SEARCH_M} m")
+
+
+class DigitContact(NamedTuple):
+    """The point of a digit closest to the object.
+
+    Attributes:
+        distance: Signed distance to the object (m; negative: inside it).
+        point: The digit's point (3,), world frame: its deepest point when inside.
+        normal: Unit direction (3,) from the digit into the object.
+        body: The MuJoCo body that carries the point.
+    """
+
+    distance: float
+    point: NDArray[np.float64]
+    normal: NDArray[np.float64]
+    body: int
+
+
+def digit_contacts(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    link_of_geom: NDArray,
+    object_geoms: NDArray,
+    digits: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]],
+) -> dict[str, DigitContact]:
+    """The closest point of each digit to the object, at ``data``'s kinematics.
+
+    Args:
+        model: The scene.
+        data: Its state (kinematics computed).
+        link_of_geom: Per geom, the index of its hand link, or -1.
+        object_geoms: The object's collision geoms.
+        digits: Digit name -> (link indices, qpos columns) (see ``LiftHand.digits``).
+
+    Returns:
+        Digit name -> :class:`DigitContact`, for digits within 8 cm of the object.
+    """
+    fromto = np.zeros(6)
+    out = {}
+    for name, (links, _cols) in digits.items():
+        best = None
+        for g in np.flatnonzero(np.isin(link_of_geom, links)):
+            for o in object_geoms:
+                dist = mujoco.mj_geomDistance(model, data, int(g), int(o), _SEARCH_M, fromto)
+                if dist < _SEARCH_M and (best is None or dist < best[0]):
+                    best = (float(dist), int(g), fromto.copy())
+        if best is None:
+            continue
+        dist, geom, ft = best
+        v = ft[3:] - ft[:3]
+        length = np.linalg.norm(v)
+        if length < 1e-9:  # touching exactly: no direction to read
+            continue
+        # mj_geomDistance: from geom 1 (the digit) to geom 2 (the object) when apart; when
+        # overlapping, "to - from" points out of the object along the separating direction.
+        normal = v / length * (1.0 if dist > 0 else -1.0)
+        out[name] = DigitContact(dist, ft[:3].copy(), normal, int(model.geom_bodyid[geom]))
+    return out
+
+
+def _step(model, data, contact: DigitContact, dofs: NDArray, motion: NDArray, damping: float):
+    """Joint change (len(dofs),) that moves the contact point by ``motion`` (3,)."""
+    jacp = np.zeros((3, model.nv))
+    mujoco.mj_jac(model, data, jacp, None, contact.point, contact.body)
+    J = jacp[:, dofs]
+    return J.T @ np.linalg.solve(J @ J.T + damping * np.eye(3), motion)
+
+
+def press_offsets(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    link_of_geom: NDArray,
+    object_geoms: NDArray,
+    digits: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]],
+    hand_qvel: NDArray,
+    config: CloseConfig,
+) -> NDArray[np.float64]:
+    """Hand qpos offsets (len(hand_qvel),) of the press, at ``data`` posed at the reference
+    (kinematics and centres of mass computed: ``mj_kinematics`` + ``mj_comPos``).
+
+    Each digit within ``press_reach_m`` of the object gets the joint change that moves its
+    closest point ``press_m`` further into the object (see the module docstring); the other
+    entries are 0. Offsets are not clipped: the caller keeps targets inside the ranges.
+    """
+    out = np.zeros(len(hand_qvel))
+    for name, contact in digit_contacts(model, data, link_of_geom, object_geoms, digits).items():
+        if contact.distance >= config.press_reach_m:
+            continue
+        cols = np.asarray(digits[name][1])
+        out[cols] = _step(model, data, contact, hand_qvel[cols],
+                          config.press_m * contact.normal, config.damping)  # fmt: skip
+    return out
+
+
+def preshape_qpos(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    link_of_geom: NDArray,
+    object_geoms: NDArray,
+    digits: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]],
+    hand_qpos: NDArray,
+    hand_qvel: NDArray,
+    reference_qpos: NDArray,
+    open_qpos: NDArray,
+    opposing: tuple[str, ...],
+    joint_range: NDArray,
+    config: CloseConfig,
+    iterations: int = 3,
+) -> NDArray[np.float64]:
+    """The open hand of the approach: ``open_qpos`` with each ``opposing`` digit set to its
+    reference pose moved ``preshape_m`` back from the object (three least-squares steps).
+
+    A digit further than ``preshape_m`` from the object at the reference keeps its open
+    pose. ``data`` is left posed at the result.
+
+    Args:
+        model: The scene.
+        data: A state with the object placed (the hand is posed here).
+        link_of_geom: Per geom, the index of its hand link, or -1.
+        object_geoms: The object's collision geoms.
+        digits: Digit name -> (link indices, qpos columns).
+        hand_qpos: qpos addresses of the hand's joints.
+        hand_qvel: dof addresses of the hand's joints.
+        reference_qpos: The hand at the reference (world).
+        open_qpos: The open hand (fingers flat) with the reference wrist.
+        opposing: Digits that open away from the object (("thumb",)).
+        joint_range: (len(hand_qpos), 2) joint ranges.
+        config: The close settings.
+        iterations: Least-squares steps.
+    """
+    q = np.array(reference_qpos, dtype=float)
+    wanted = {name: digits[name] for name in opposing if name in digits}
+    moved = set()
+    for it in range(iterations):
+        data.qpos[hand_qpos] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        contacts = digit_contacts(model, data, link_of_geom, object_geoms, wanted)
+        for name, contact in contacts.items():
+            if it == 0 and contact.distance >= config.preshape_m:
+                continue
+            if it > 0 and name not in moved:
+                continue
+            moved.add(name)
+            cols = np.asarray(wanted[name][1])
+            back = (contact.distance - config.preshape_m) * contact.normal
+            step = _step(model, data, contact, hand_qvel[cols], back, config.damping)
+            q[cols] = np.clip(q[cols] + step, joint_range[cols, 0], joint_range[cols, 1])
+    out = np.array(open_qpos, dtype=float)
+    for name in moved:
+        cols = np.asarray(wanted[name][1])
+        out[cols] = q[cols]
+    data.qpos[hand_qpos] = out
+    mujoco.mj_kinematics(model, data)
+    return out
