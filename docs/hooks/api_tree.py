@@ -5,7 +5,9 @@
 griffe cannot see in the source tree. Before the build, this lays out
 ``build/api-src/semgrasp_env``: a copy of the Python files of ``semgrasp_env/``, with
 ``retarget/`` and ``policies/`` inside it (griffe resolves symbolic links, so they would
-not do); mkdocs.yml points the python handler there.
+not do); mkdocs.yml points the python handler there. It runs before every plugin's
+``on_config`` (mkdocstrings drops search paths that do not exist yet, so on a fresh clone
+it would otherwise read ``semgrasp_env/`` without the two packages).
 """
 
 from __future__ import annotations
@@ -13,9 +15,12 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+from mkdocs.plugins import event_priority
+
 MOVED = {"retarget": "retarget", "policies": "policies"}
 
 
+@event_priority(100)
 def on_config(config, **kwargs):
     root = Path(config["config_file_path"]).resolve().parent
     tree = root / "build" / "api-src" / "semgrasp_env"
