@@ -4,10 +4,11 @@
 the thumb opened away from the object, close onto the reference, press the digits that
 touch it a little further in (:mod:`semgrasp_env.envs.grasp_close`), lift. Its optional
 ``squeeze`` adds more: from the close phase on, the finger targets go past the reference,
-away from the open hand, by ``squeeze`` times the distance between the two (the ``-v0``
-environments had no press and used ``squeeze=0.3``; on the DexYCB labels it now costs
-lifts: 0.2 -> 62.5 % against 67.0 % without). It reads only the observation, so it works
-on a single env or a vector of them.
+away from the flat open hand, by ``squeeze`` times the distance between the two (the
+``-v0`` environments had no press and used ``squeeze=0.3``; on top of the press it costs
+lifts: on the DexYCB labels, ad hoc under an earlier ``-v1`` setting, 62.5 % with 0.2
+against 67.0 % without). It reads only the observation, so it works on a single env or a
+vector of them.
 """
 
 from __future__ import annotations

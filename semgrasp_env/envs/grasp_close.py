@@ -36,7 +36,14 @@ from numpy.typing import NDArray
 
 from semgrasp_env.errors import ConfigError
 
-__all__ = ["CloseConfig", "DigitContact", "digit_contacts", "preshape_qpos", "press_offsets"]
+__all__ = [
+    "CloseConfig",
+    "DigitContact",
+    "HandChains",
+    "digit_contacts",
+    "preshape_qpos",
+    "press_offsets",
+]
 
 #: Distances are searched up to this far from the object (m).
 _SEARCH_M = 0.08
@@ -67,12 +74,35 @@ class CloseConfig:
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
-                raise ConfigError(
-                    f"CloseConfig.{field.name} must be a finite number >= 0, got {value!r}"
-                )
+            number = isinstance(value, (int, float, np.integer, np.floating))
+            if isinstance(value, (bool, np.bool_)) or not (number and np.isfinite(value)):
+                raise ConfigError(f"CloseConfig.{field.name} must be a number, got {value!r}")
+            if value < 0 or (field.name == "damping" and value <= 0):
+                sign = "> 0" if field.name == "damping" else ">= 0"
+                raise ConfigError(f"CloseConfig.{field.name} must be {sign}, got {value!r}")
         if self.press_reach_m > _SEARCH_M or self.preshape_m > _SEARCH_M:
             raise ConfigError(f"press_reach_m and preshape_m must be <= {_SEARCH_M} m")
+
+
+class HandChains(NamedTuple):
+    """Where a hand's digits are, in a compiled scene (from its ``LiftHand``).
+
+    Attributes:
+        digits: Digit name -> (indices of its links, indices into the hand's qpos of its
+            actuated joints).
+        link_of_geom: Per geom of the scene, the index of its hand link, or -1.
+        hand_qpos: qpos addresses of the hand's joints, in the hand's order.
+        hand_qvel: dof addresses of the same joints.
+        coupled: Hand qpos index of a driven joint -> (index of the joint that follows it,
+            ratio): the follower moves ``ratio`` times as much (the Shadow's distal J0
+            follows J1 through a tendon, 1.142x).
+    """
+
+    digits: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]]
+    link_of_geom: NDArray
+    hand_qpos: NDArray
+    hand_qvel: NDArray
+    coupled: Mapping[int, tuple[int, float]]
 
 
 class DigitContact(NamedTuple):
@@ -94,27 +124,29 @@ class DigitContact(NamedTuple):
 def digit_contacts(
     model: mujoco.MjModel,
     data: mujoco.MjData,
-    link_of_geom: NDArray,
+    chains: HandChains,
     object_geoms: NDArray,
-    digits: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]],
+    names: tuple[str, ...] | None = None,
 ) -> dict[str, DigitContact]:
     """The closest point of each digit to the object, at ``data``'s kinematics.
 
     Args:
         model: The scene.
         data: Its state (kinematics computed).
-        link_of_geom: Per geom, the index of its hand link, or -1.
+        chains: The hand's digits in the scene.
         object_geoms: The object's collision geoms.
-        digits: Digit name -> (link indices, qpos columns) (see ``LiftHand.digits``).
+        names: The digits to look at (default: all).
 
     Returns:
         Digit name -> :class:`DigitContact`, for digits within 8 cm of the object.
     """
     fromto = np.zeros(6)
     out = {}
-    for name, (links, _cols) in digits.items():
+    for name, (links, _cols) in chains.digits.items():
+        if names is not None and name not in names:
+            continue
         best = None
-        for g in np.flatnonzero(np.isin(link_of_geom, links)):
+        for g in np.flatnonzero(np.isin(chains.link_of_geom, links)):
             for o in object_geoms:
                 dist = mujoco.mj_geomDistance(model, data, int(g), int(o), _SEARCH_M, fromto)
                 if dist < _SEARCH_M and (best is None or dist < best[0]):
@@ -133,48 +165,54 @@ def digit_contacts(
     return out
 
 
-def _step(model, data, contact: DigitContact, dofs: NDArray, motion: NDArray, damping: float):
-    """Joint change (len(dofs),) that moves the contact point by ``motion`` (3,)."""
+def _step(model, data, chains: HandChains, cols, contact: DigitContact, motion, damping):
+    """Hand qpos change (len(hand_qpos),) of the joints ``cols`` (and the joints coupled
+    to them) that moves the contact point by ``motion`` (3,): damped least squares."""
     jacp = np.zeros((3, model.nv))
     mujoco.mj_jac(model, data, jacp, None, contact.point, contact.body)
-    J = jacp[:, dofs]
-    return J.T @ np.linalg.solve(J @ J.T + damping * np.eye(3), motion)
+    J = jacp[:, chains.hand_qvel[cols]]
+    for k, col in enumerate(cols):  # a driven joint moves its follower too
+        if int(col) in chains.coupled:
+            follower, ratio = chains.coupled[int(col)]
+            J[:, k] += ratio * jacp[:, chains.hand_qvel[follower]]
+    change = np.zeros(len(chains.hand_qpos))
+    change[cols] = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(3), motion)
+    for col in cols:
+        if int(col) in chains.coupled:
+            follower, ratio = chains.coupled[int(col)]
+            change[follower] = ratio * change[col]
+    return change
 
 
 def press_offsets(
     model: mujoco.MjModel,
     data: mujoco.MjData,
-    link_of_geom: NDArray,
+    chains: HandChains,
     object_geoms: NDArray,
-    digits: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]],
-    hand_qvel: NDArray,
     config: CloseConfig,
 ) -> NDArray[np.float64]:
-    """Hand qpos offsets (len(hand_qvel),) of the press, at ``data`` posed at the reference
+    """Hand qpos offsets (len(hand_qpos),) of the press, at ``data`` posed at the reference
     (kinematics and centres of mass computed: ``mj_kinematics`` + ``mj_comPos``).
 
     Each digit within ``press_reach_m`` of the object gets the joint change that moves its
     closest point ``press_m`` further into the object (see the module docstring); the other
     entries are 0. Offsets are not clipped: the caller keeps targets inside the ranges.
     """
-    out = np.zeros(len(hand_qvel))
-    for name, contact in digit_contacts(model, data, link_of_geom, object_geoms, digits).items():
+    out = np.zeros(len(chains.hand_qpos))
+    for name, contact in digit_contacts(model, data, chains, object_geoms).items():
         if contact.distance >= config.press_reach_m:
             continue
-        cols = np.asarray(digits[name][1])
-        out[cols] = _step(model, data, contact, hand_qvel[cols],
-                          config.press_m * contact.normal, config.damping)  # fmt: skip
+        cols = np.asarray(chains.digits[name][1])
+        out += _step(model, data, chains, cols, contact, config.press_m * contact.normal,
+                     config.damping)  # fmt: skip
     return out
 
 
 def preshape_qpos(
     model: mujoco.MjModel,
     data: mujoco.MjData,
-    link_of_geom: NDArray,
+    chains: HandChains,
     object_geoms: NDArray,
-    digits: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]],
-    hand_qpos: NDArray,
-    hand_qvel: NDArray,
     reference_qpos: NDArray,
     open_qpos: NDArray,
     opposing: tuple[str, ...],
@@ -191,11 +229,8 @@ def preshape_qpos(
     Args:
         model: The scene.
         data: A state with the object placed (the hand is posed here).
-        link_of_geom: Per geom, the index of its hand link, or -1.
+        chains: The hand's digits in the scene.
         object_geoms: The object's collision geoms.
-        digits: Digit name -> (link indices, qpos columns).
-        hand_qpos: qpos addresses of the hand's joints.
-        hand_qvel: dof addresses of the hand's joints.
         reference_qpos: The hand at the reference (world).
         open_qpos: The open hand (fingers flat) with the reference wrist.
         opposing: Digits that open away from the object (("thumb",)).
@@ -204,27 +239,27 @@ def preshape_qpos(
         iterations: Least-squares steps.
     """
     q = np.array(reference_qpos, dtype=float)
-    wanted = {name: digits[name] for name in opposing if name in digits}
-    moved = set()
+    wanted = tuple(name for name in opposing if name in chains.digits)
+    moved: set[str] = set()
     for it in range(iterations):
-        data.qpos[hand_qpos] = q
+        data.qpos[chains.hand_qpos] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        contacts = digit_contacts(model, data, link_of_geom, object_geoms, wanted)
-        for name, contact in contacts.items():
+        for name, contact in digit_contacts(model, data, chains, object_geoms, wanted).items():
             if it == 0 and contact.distance >= config.preshape_m:
                 continue
             if it > 0 and name not in moved:
                 continue
             moved.add(name)
-            cols = np.asarray(wanted[name][1])
+            cols = np.asarray(chains.digits[name][1])
             back = (contact.distance - config.preshape_m) * contact.normal
-            step = _step(model, data, contact, hand_qvel[cols], back, config.damping)
-            q[cols] = np.clip(q[cols] + step, joint_range[cols, 0], joint_range[cols, 1])
+            q += _step(model, data, chains, cols, contact, back, config.damping)
+            q[6:] = np.clip(q[6:], joint_range[6:, 0], joint_range[6:, 1])
     out = np.array(open_qpos, dtype=float)
     for name in moved:
-        cols = np.asarray(wanted[name][1])
+        cols = list(chains.digits[name][1])
+        cols += [chains.coupled[c][0] for c in cols if c in chains.coupled]
         out[cols] = q[cols]
-    data.qpos[hand_qpos] = out
+    data.qpos[chains.hand_qpos] = out
     mujoco.mj_kinematics(model, data)
     return out

@@ -54,7 +54,10 @@ class LiftHand(abc.ABC):
         nq: Number of hand qpos (6 wrist + fingers).
         digits: Digit name (thumb, index, middle, ring, pinky) -> (indices into
             ``link_bodies`` of its links, indices into the hand's qpos of its actuated
-            joints): what the scripted close presses (:mod:`semgrasp_env.envs.grasp_close`).
+            joints): what the scripted close presses (:mod:`semgrasp_env.envs.grasp_close`);
+            empty: no press and no pre-shape.
+        coupled: Hand qpos index of a driven joint -> (index of the joint that follows it,
+            ratio of their motions).
         opposing_digits: Digits that open away from the object before the close.
     """
 
@@ -64,7 +67,8 @@ class LiftHand(abc.ABC):
     keypoint_sites: tuple[str, ...]
     link_bodies: tuple[str, ...]
     wrist_body: str
-    digits: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]]
+    digits: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]] = MappingProxyType({})
+    coupled: Mapping[int, tuple[int, float]] = MappingProxyType({})
     opposing_digits: tuple[str, ...] = ("thumb",)
 
     @abc.abstractmethod
@@ -210,6 +214,9 @@ class ShadowLiftHand(LiftHand):
             "pinky": ((10, 11, 12, 13), (18, 19, 20, 21)),
         }
     )
+    # J0 follows J1 (FFJ1 8 -> FFJ0 9, ...): its coupling tendon 0.00705 J0 - 0.00805 J1
+    # is held at 0 (shadow.constants.COUPLING_TENDONS), J0 = 1.142 J1.
+    coupled = MappingProxyType({j1: (j1 + 1, 0.00805 / 0.00705) for j1 in (8, 12, 16, 21)})
 
     def __init__(
         self,
@@ -223,6 +230,8 @@ class ShadowLiftHand(LiftHand):
         torsional_friction: float | None = 0.01,
         fit_with_object: bool = False,
     ) -> None:
+        if not isinstance(fit_with_object, (bool, np.bool_)):
+            raise SemGraspError(f"fit_with_object must be True or False, got {fit_with_object!r}")
         self.fit_with_object = bool(fit_with_object)
         if finger_kp is not None and not finger_kp > 0:
             raise SemGraspError(f"finger_kp must be > 0 N m/rad, got {finger_kp!r}")

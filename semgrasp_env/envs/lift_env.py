@@ -1,10 +1,12 @@
 """The grasp-lift environment: take a reference grasp on an object and lift it.
 
-One episode (protocol "semgrasp", see :mod:`semgrasp_env.envs.protocol`): the grasp pair
-is turned palm-down onto a table; the hand starts backed off with open fingers, reaches
-the reference and closes while the object is held in place; the object is released and the
-wrist rises 10 cm; it holds. The verdict (:func:`~semgrasp_env.envs.success.judge_lift`):
-success unless the object slid more than ``slide_threshold`` relative to the wrist.
+One episode (protocol "semgrasp", see :mod:`semgrasp_env.envs.protocol`): the grasp pair is
+turned palm-down onto a table; the hand starts backed off with open fingers and the thumb
+opened away from the object, reaches the reference, closes and presses the digits that touch
+it (:mod:`semgrasp_env.envs.grasp_close`) while the object is held in place; the object is
+released and the wrist rises 10 cm; it holds. The verdict
+(:func:`~semgrasp_env.envs.success.judge_lift`): success unless the object slid more than
+``slide_threshold`` relative to the wrist.
 
 Action: normalised residuals in [-1, 1] added to the scripted PD targets (the protocol's
 nominal wrist trajectory and finger closing), one per actuator, scaled by the hand's
@@ -29,7 +31,12 @@ from scipy.spatial.transform import Rotation
 
 from semgrasp_env import objects
 from semgrasp_env._headless import launch_viewer
-from semgrasp_env.envs.grasp_close import CloseConfig, preshape_qpos, press_offsets
+from semgrasp_env.envs.grasp_close import (
+    CloseConfig,
+    HandChains,
+    preshape_qpos,
+    press_offsets,
+)
 from semgrasp_env.envs.hands import HandReference, LiftHand
 from semgrasp_env.envs.mujoco_warnings import install_warning_handler
 from semgrasp_env.envs.observation import observation_layout
@@ -196,12 +203,6 @@ class LiftEnv(gym.Env, EzPickle):
             slide_weight=slide_weight,
             success_weight=success_weight,
         )
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise SemGraspError(
-                f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}"
-            )
-        if not 0 < slide_threshold < 1:
-            raise SemGraspError(f"slide_threshold must be in (0, 1) m, got {slide_threshold!r}")
         self.grasps = _resolve_grasps(grasps)
         self.protocol = Protocol(name=protocol, lift_height=lift_height)
         self.physics = physics or PhysicsConfig()
@@ -331,11 +332,14 @@ class LiftEnv(gym.Env, EzPickle):
                     break
         # The close (grasp_close.py): press offsets at the reference, then the open hand.
         mujoco.mj_comPos(m, d)
-        args = (m, d, scene.link_of_geom, scene.object_geoms, self.hand.digits)
-        press = press_offsets(*args, scene.hand_qvel, self.close_config)
-        joint_range = m.jnt_range[m.dof_jntid[scene.hand_qvel]]
+        chains = HandChains(self.hand.digits, scene.link_of_geom, scene.hand_qpos,
+                            scene.hand_qvel, self.hand.coupled)  # fmt: skip
+        press = press_offsets(m, d, chains, scene.object_geoms, self.close_config)
+        joints = m.dof_jntid[scene.hand_qvel]
+        joint_range = np.where(m.jnt_limited[joints, None].astype(bool), m.jnt_range[joints],
+                               [-np.inf, np.inf])  # fmt: skip
         open_qpos = preshape_qpos(
-            *args, scene.hand_qpos, scene.hand_qvel, qpos, self.hand.open_qpos(qpos),
+            m, d, chains, scene.object_geoms, qpos, self.hand.open_qpos(qpos),
             self.hand.opposing_digits, joint_range, self.close_config,
         )  # fmt: skip
         placed = Placement(scene, R, t, ref, near, wrist_rot, wrist_pos, goal, open_qpos, press)
@@ -347,12 +351,8 @@ class LiftEnv(gym.Env, EzPickle):
         options = check_reset_options(options, len(self.grasps))
         super().reset(seed=seed)
         options = options or {}
-        if "grasp_index" in options:
+        if "grasp_index" in options:  # an integer in range (check_reset_options)
             index = int(options["grasp_index"])
-            if not 0 <= index < len(self.grasps):
-                raise SemGraspError(
-                    f"grasp_index {index} out of range: the env has {len(self.grasps)} grasps"
-                )
         else:
             index = int(self.np_random.integers(len(self.grasps)))
         self._grasp_index = index

@@ -1,7 +1,8 @@
 """Episode protocols: the timed phases of a lift test and the nominal targets they imply.
 
 "semgrasp" (default; the SemGrasp paper's lift test): approach from a pose backed off
-along the negative palm normal with open fingers, close the fingers onto the reference,
+along the negative palm normal with open fingers (the thumb opened away from the object),
+close the fingers onto the reference and press on (:mod:`semgrasp_env.envs.grasp_close`),
 release the object and raise the wrist ``lift_height``, hold.
 
 "dgrasp" (the D-Grasp test): approach and close as above, then the object is released and
@@ -29,21 +30,21 @@ class Schedule(NamedTuple):
         progress: Progress through the current phase, in [0, 1].
         approach: Remaining share of the back-off (1 at the start, 0 once at the reference).
         close: Share of the finger closing (0 open, 1 at the reference).
-        press: Share of the press past the reference (0 before, 1 once pressing; see
-            :mod:`semgrasp_env.envs.grasp_close`).
         lift: Share of the lift (semgrasp) or of the table drop (dgrasp), in [0, 1].
         released: Whether the object has been released.
         done: Whether the protocol is over.
+        press: Share of the press past the reference (0 before 70 % of the close, 1 from
+            its end on; see :mod:`semgrasp_env.envs.grasp_close`).
     """
 
     phase: int
     progress: float
     approach: float
     close: float
-    press: float
     lift: float
     released: bool
     done: bool
+    press: float
 
 
 def _smooth(p: float) -> float:
@@ -117,4 +118,4 @@ class Protocol:
         press = 0.0 if phase == 0 else (_smooth((progress - 0.7) / 0.3) if phase == 1 else 1.0)
         lift = _smooth(progress) if phase == 2 else (1.0 if phase == 3 else 0.0)
         done = t >= self.duration - 1e-9
-        return Schedule(phase, progress, approach, close, press, lift, phase >= 2, done)
+        return Schedule(phase, progress, approach, close, lift, phase >= 2, done, press)

@@ -160,7 +160,7 @@ _CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
         lambda v: v is None or (_is_int(v) and v in (1, 3, 4, 6)),
         "1, 3, 4 or 6, or None to keep the model's",
     ),
-    "fit_with_object": (lambda v: isinstance(v, bool), "True or False"),
+    "fit_with_object": (lambda v: isinstance(v, (bool, np.bool_)), "True or False"),
     "torsional_friction": (
         _optional(_real(0.0, low_open=False)),
         "a finite torsional friction >= 0 m, or None to keep the model's",
