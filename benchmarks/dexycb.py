@@ -88,7 +88,7 @@ def _levers():
             },
             False,
         ),
-        "hand friction 1.5": ({"hand_config": ManoHandConfig(friction=(1.5, 0.01, 1e-4))}, False),
+        "hand friction 1.5": ({"hand_config": ManoHandConfig(friction=(1.5, 0.01, 1e-4))}, True),
         "no press": ({"grasp_close": CloseConfig(press_m=0.0)}, True),
         "press 8 mm": ({"grasp_close": CloseConfig(press_m=0.008)}, False),
         "press 18 mm": ({"grasp_close": CloseConfig(press_m=0.018)}, False),
@@ -102,7 +102,11 @@ def _levers():
             {"grasp_close": CloseConfig(press_m=0.0, preshape_m=0.0), "squeeze": 0.3},
             True,
         ),
-        "no no-slip iterations": ({"physics": PhysicsConfig(noslip_iterations=0)}, False),
+        "impratio 10 (v0)": ({"physics": PhysicsConfig(impratio=10.0)}, False),
+        "impratio 10 + 5 no-slip iterations": (
+            {"physics": PhysicsConfig(impratio=10.0, noslip_iterations=5)},
+            False,
+        ),
     }
 
 

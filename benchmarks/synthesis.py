@@ -10,7 +10,7 @@ grasp (fingers closer than 3 mm, palm contact).
 
 Part "bundled": for ``assets/grasps/default.npz`` and ``heldout.npz``, prints per object the
 contact figures of the grasps and the scripted lift success (MANOLiftEnv +
-ScriptedGrasp) under the environment's default physics (elliptic cones, impratio 10, as the
+ScriptedGrasp) under the environment's default physics (elliptic cones, impratio 30, as the
 synthesiser's lift check) and under pyramidal cones with impratio 1, and for degraded
 copies (3 cm offset in a random direction;
 3 cm backwards along the palm normal; fingers opened half way) that should fail.

@@ -168,7 +168,7 @@ def test_bad_arguments_are_named():
 def test_physics_config_reaches_the_compiled_model(env):
     opt = env.unwrapped.model.opt
     assert opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE
-    assert opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and opt.impratio == 10.0
+    assert opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and opt.impratio == 30.0
     assert opt.timestep == 0.002 and opt.iterations == 50
     dense = gym.make(env.spec.id, grasps=str(GRASPS), physics=PhysicsConfig(jacobian="dense"))
     assert dense.unwrapped.model.opt.jacobian == mujoco.mjtJacobian.mjJAC_DENSE

@@ -62,7 +62,7 @@ def test_sampled_grasps_touch_and_lift_and_offsets_fail(sets, name):
         assert a.penetration_m <= 0.005
         assert len(a.fingers_in_contact) >= 3 and "thumb" in a.fingers_in_contact
         assert f" {target.label}" in g.text
-    physics = PhysicsConfig(cone="elliptic", impratio=10.0)
+    physics = PhysicsConfig()  # the lift environments' default, as the set was filtered
     assert all(o.success for o in LiftCheck(physics=physics)(grasps))
     backed_off = perturb(grasps, translation_m=0.05, direction="back")
     assert not any(o.success for o in LiftCheck(physics=physics)(backed_off))

@@ -35,13 +35,14 @@ class PhysicsConfig:
         timestep: Physics step (s).
         frame_skip: Physics steps per environment step (control at timestep * frame_skip).
         cone: Friction cone, "pyramidal" or "elliptic".
-        impratio: Ratio of frictional to normal constraint impedance (>1 reduces slip).
+        impratio: Ratio of frictional to normal constraint impedance (>1 reduces slip). 30:
+            MuJoCo's soft friction lets a held object creep; on D-Grasp's 376 DexYCB labels
+            (MANO-like hand, scripted) impratio 10 held 66.0 %, 30 holds 69.4 % ("slid"
+            failures 15 -> 4), as many as 5 no-slip iterations (69.9 %) at ~1.35x their
+            speed.
         iterations: Main solver iterations.
         ls_iterations: Line-search iterations.
-        noslip_iterations: Extra no-slip solver iterations (0: off). 5 by default: MuJoCo's
-            soft friction lets a held object creep, which failed 15 of D-Grasp's 376 DexYCB
-            labels as "slid" (6 with no-slip; lift success 67.3 -> 69.9 %), at ~35 % of the
-            simulation speed.
+        noslip_iterations: Extra no-slip solver iterations (0: off; see ``impratio``).
         integrator: "euler", "implicitfast" or "implicit".
         jacobian: Constraint Jacobian storage, "sparse", "dense" or "auto" (MuJoCo's
             default: dense below 60 DoF, which both hands are). Sparse simulates the same
@@ -53,10 +54,10 @@ class PhysicsConfig:
     timestep: float = 0.002
     frame_skip: int = 10
     cone: str = "elliptic"
-    impratio: float = 10.0
+    impratio: float = 30.0
     iterations: int = 50
     ls_iterations: int = 20
-    noslip_iterations: int = 5
+    noslip_iterations: int = 0
     integrator: str = "implicitfast"
     jacobian: str = "sparse"
     table_friction: float = 0.8

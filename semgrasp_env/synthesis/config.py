@@ -94,10 +94,11 @@ class SynthesisConfig:
         lift_cone: Friction cone of the lift check's MuJoCo scene ("elliptic" or
             "pyramidal").
         lift_impratio: Frictional-to-normal impedance ratio of the lift check's scene.
-            Elliptic cones with impratio 10 are MuJoCo's advice for grasping: with the
+            Elliptic cones with a high impratio are MuJoCo's advice for grasping: with the
             soft pyramidal default (impratio 1) friction creeps, so objects held by
-            friction slide out of any hand within the 2 s of lift and hold. None of the
-            other lift settings change (the environment's ``PhysicsConfig`` defaults).
+            friction slide out of any hand within the 2 s of lift and hold. 30, the lift
+            environments' default; the other lift settings are theirs too
+            (``PhysicsConfig``).
         hold_seconds: Duration of the hold test with gravity, seconds.
         hold_max_slide_m: Largest object slide in the palm frame that counts as held.
         min_separation_rad: Smallest angle between the palm directions of two returned
@@ -122,7 +123,7 @@ class SynthesisConfig:
     max_gravity_residual: float = 0.25
     physics_check: str = "lift"
     lift_cone: str = "elliptic"
-    lift_impratio: float = 10.0
+    lift_impratio: float = 30.0
     hold_seconds: float = 1.0
     hold_max_slide_m: float = 0.02
     min_separation_rad: float = 0.5
