@@ -11,16 +11,17 @@ the grasp pair placed as the lift test places it (palm facing the table, gravity
   geom;
 - simulation displacement (cm): how far the object's centre of mass moves in
   ``displacement_s`` seconds under gravity, with no table, while the hand holds the grasp
-  *as it formed it*: the simulation at the end of the lift test's close (the object still
-  held, the digits pressing; :class:`~semgrasp_env.envs.lift_env.ReleaseState`), then the
-  object released and the hand's servos kept at their targets (None when that simulation
-  goes unstable). The default duration is GraspTTA's (35 PyBullet steps of 1/240 s,
-  ~0.146 s), whose simulation displacement the SemGrasp paper reports: a free fall covers
-  10.4 cm in that time. GraspTTA holds its hand mesh static at the grasp as given; held
-  kinematically at the reference, the capsule hand of this package holds nothing of the
-  DexYCB labels (median 6.6 cm: a reference is a median 8 mm inside the object, and
-  being pushed out of that overlap the object falls), so the metric asks of the grasp
-  what the lift asks: that the hand, having closed, holds the object against gravity.
+  *as the scripted close forms it*: the simulation at the end of the lift test's close (the
+  object still held, the digits pressing;
+  :class:`~semgrasp_env.envs.lift_env.ReleaseState`), then the object released and the
+  hand's servos kept at their targets (None when that simulation goes unstable). The default
+  duration is GraspTTA's (35 PyBullet steps of 1/240 s, ~0.146 s), whose simulation
+  displacement the SemGrasp paper reports: a free fall covers 10.4 cm in that time. GraspTTA
+  holds its hand mesh static at the grasp as given; held kinematically at the reference, the
+  capsule hand of this package holds nothing of the DexYCB labels (median 6.6 cm: a
+  reference is a median 8 mm inside the object, and being pushed out of that overlap the
+  object falls), so the metric asks of the grasp what the lift asks: that the hand, having
+  closed, holds the object against gravity.
 
 :class:`PhysicalProbe` computes them for the grasps of a lift environment, reusing its
 compiled scenes on a separate ``MjData`` so the environment's own state is untouched.

@@ -35,6 +35,7 @@ __all__ = [
     "best_policy",
     "check_policy",
     "load_policy",
+    "policy_hand",
     "resolve_policy",
     "shipped_policy_dir",
 ]
@@ -172,7 +173,41 @@ def resolve_policy(policy: str | os.PathLike, hand: str) -> PolicySource:
                 f"{owner}`, pass --policy PATH to a PPO .zip, or use --policy scripted"
             )
         return _from_path(folder, f"shipped {owner} policy")
-    return _from_path(Path(name).expanduser(), f"policy {name!r}")
+    source = _from_path(Path(name).expanduser(), f"policy {name!r}")
+    trained_for = policy_hand(source)
+    if trained_for is not None and trained_for != hand:
+        raise ConfigError(
+            f"policy {name!r} was trained for the {trained_for} hand and cannot score "
+            f"--hand {hand}; use --hand {trained_for}, a {hand} policy or --policy scripted"
+        )
+    return source
+
+
+def policy_hand(source: PolicySource) -> str | None:
+    """The hand a model was trained for, from the ``policy.json`` beside it (written by
+    ``semgrasp-env train``) or else its action size (MANO 51, Shadow 24), read from the
+    model's ``data`` member without loading torch; None when it cannot be told."""
+    import json
+    import zipfile
+
+    if source.kind != "sb3" or source.model is None:
+        return None
+    meta = source.model.parent / "policy.json"
+    try:
+        hand = json.loads(meta.read_text()).get("hand") if meta.is_file() else None
+    except (OSError, ValueError):
+        hand = None
+    if hand in ("mano", "shadow"):
+        return hand
+    try:
+        with zipfile.ZipFile(source.model) as zf:
+            shape = json.loads(zf.read("data"))["action_space"].get("_shape")
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, AttributeError):
+        return None  # check_policy names what is wrong with the file
+    from semgrasp_env.mano.constants import NQ as MANO_NU
+    from semgrasp_env.shadow.constants import NU as SHADOW_NU
+
+    return {(MANO_NU,): "mano", (SHADOW_NU,): "shadow"}.get(tuple(shape or ()))
 
 
 #: Held-out success margin over the scripted controller (a fraction) from which a shipped

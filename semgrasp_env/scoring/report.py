@@ -694,8 +694,9 @@ def write_report(
             "Physical metrics are means over grasps at the reference pose: the deepest "
             "hand-object overlap, the object volume inside the hand (voxels of "
             f"{1000 * settings['voxel_m']:g} mm), and how far the object moves in "
-            f"{settings['displacement_s']:.3g} s under gravity with the hand held still and no "
-            "table (GraspTTA's simulation displacement; a free fall covers "
+            f"{settings['displacement_s']:.3g} s under gravity with no table, released from "
+            "the grasp the scripted close formed, the hand held (GraspTTA's simulation "
+            "displacement; a free fall covers "
             f"{100 * 9.81 * settings['displacement_s'] ** 2 / 2:.3g} cm in that time).",
         ]
     L.append("")

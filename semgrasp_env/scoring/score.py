@@ -25,7 +25,7 @@ from semgrasp_env import __version__
 from semgrasp_env.errors import ConfigError, GraspFileError, SemGraspError
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.grasp_io import load_grasps_partial, read_text
-from semgrasp_env.scoring.envs import resolve_hands
+from semgrasp_env.scoring.envs import HAND_ENV_IDS, resolve_hands
 from semgrasp_env.scoring.lock import FolderLock
 from semgrasp_env.scoring.physical import MetricsConfig
 from semgrasp_env.scoring.pictures import pick_for_pictures, render_pictures
@@ -277,6 +277,8 @@ def _score_locked(
                 "env_kwargs": {k: repr(v) for k, v in sorted(env_kwargs.items())},
                 "max_penetration_cm": max_penetration_cm,
                 "version": __version__,
+                # The dynamics the verdicts were made under (a version bump changes them).
+                "env_ids": {h: HAND_ENV_IDS[h] for h in sorted(hands)},
             },
         )
         job = Job(

@@ -229,8 +229,11 @@ class Worker:
             if slot.probe is not None:
                 key = (hand, index)
                 if key not in self._metrics:
-                    # The displacement of the grasp this (first) episode formed.
-                    release = slot.env.unwrapped.release_state
+                    # The displacement of the grasp as the scripted close forms it (the same
+                    # for every trial, policy and worker): a scripted episode has just made
+                    # it; otherwise the probe runs that close itself.
+                    scripted = job.sources[hand].kind == "scripted" and job.deterministic
+                    release = slot.env.unwrapped.release_state if scripted else None
                     self._metrics[key] = slot.probe.measure(local, release=release)
                 metrics = self._metrics[key]
             given = None
