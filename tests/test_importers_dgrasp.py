@@ -226,3 +226,21 @@ def test_real_labels_convert_exactly():
         for finger in ours:
             worst = max(worst, np.abs(kp[list(ours[finger])] - local[list(theirs[finger])]).max())
     assert worst < 1e-6
+
+
+def test_object_arrays_are_refused_before_their_payload_runs(tmp_path, capsys):
+    arr = np.empty(1, dtype=object)
+    arr[0] = Payload()
+    path = _write(tmp_path / "evil.pkl", {1: {"final_qpos": arr}})
+    with pytest.raises(GraspFileError, match="array of Python objects"):
+        read_dgrasp_labels(path)
+    assert "this must never run" not in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("protocol", [2, 3, 4, 5])
+def test_plain_pickles_of_every_protocol_are_read(tmp_path, protocol):
+    blocks = {np.int64(1): _labels_of(_random_grasps(2), [0, 0, 0, 1, 0, 0, 0], BRICK, 0.03)}
+    with open(tmp_path / "p.pkl", "wb") as handle:
+        pickle.dump(blocks, handle, protocol=protocol)
+    labels = read_dgrasp_labels(tmp_path / "p.pkl")
+    np.testing.assert_array_equal(labels["final_qpos"], blocks[np.int64(1)]["final_qpos"])

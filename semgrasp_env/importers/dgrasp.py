@@ -30,7 +30,7 @@ from __future__ import annotations
 import pickle
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -81,6 +81,9 @@ _ALLOWED_GLOBALS = {
     ("numpy.core.multiarray", "scalar"),
     ("numpy._core.multiarray", "_reconstruct"),
     ("numpy._core.multiarray", "scalar"),
+    ("numpy.core.numeric", "_frombuffer"),
+    ("numpy._core.numeric", "_frombuffer"),
+    ("_codecs", "encode"),  # bytes in protocol-2 pickles
     ("builtins", "dict"),
     ("builtins", "list"),
     ("builtins", "tuple"),
@@ -117,7 +120,7 @@ def read_dgrasp_labels(path: str | Path) -> dict[str, NDArray]:
             f"{type(raw).__name__})"
         )
     blocks = []
-    for key in sorted(raw, key=lambda k: int(k) if np.isscalar(k) else str(k)):
+    for key in sorted(raw, key=_key_order):
         block = raw[key]
         if not isinstance(block, Mapping):
             raise GraspFileError(f"{path}: entry {key!r} is {type(block).__name__}, not a dict")
@@ -127,7 +130,9 @@ def read_dgrasp_labels(path: str | Path) -> dict[str, NDArray]:
                 f"{path}: entry {key!r} lacks {', '.join(missing)}; a D-Grasp label file has "
                 f"{', '.join(REQUIRED_FIELDS)}"
             )
-        arrays = {f: np.asarray(v) for f, v in block.items() if isinstance(v, np.ndarray)}
+        arrays = {
+            f: np.asarray(v) for f, v in block.items() if isinstance(v, (np.ndarray, list, tuple))
+        }
         n = len(arrays["final_qpos"])
         for field, shape in REQUIRED_FIELDS.items():
             if arrays[field].shape != (n, *shape):
@@ -135,7 +140,7 @@ def read_dgrasp_labels(path: str | Path) -> dict[str, NDArray]:
                     f"{path}: entry {key!r}, field {field!r} has shape "
                     f"{arrays[field].shape}, expected {(n, *shape)}"
                 )
-        arrays["key"] = np.full(n, int(key) if np.isscalar(key) else -1)
+        arrays["key"] = np.full(n, int(key) if isinstance(key, (int, np.integer)) else -1)
         arrays["index"] = np.arange(n)
         blocks.append(arrays)
     common = set.intersection(*(set(b) for b in blocks))
@@ -146,6 +151,12 @@ def read_dgrasp_labels(path: str | Path) -> dict[str, NDArray]:
         except ValueError:  # shapes differ between objects: not needed here
             continue
     return out
+
+
+def _key_order(key) -> tuple[int, int, str]:
+    if isinstance(key, (int, np.integer)):
+        return (0, int(key), "")
+    return (1, 0, str(key))
 
 
 def convert_dgrasp_labels(
@@ -315,6 +326,23 @@ def _restricted_joblib_load(path: Path) -> Any:
                 )
             return super().find_class(module, name)
 
+        def load_build(self):
+            # joblib's own BUILD, except that an array of Python objects is refused before
+            # its bytes are read: joblib reads those with a plain, unrestricted pickle.
+            pickle._Unpickler.load_build(self)
+            top = self.stack[-1]
+            if isinstance(top, numpy_pickle.NumpyArrayWrapper):
+                if np.dtype(top.dtype).hasobject:
+                    raise pickle.UnpicklingError(
+                        "an array of Python objects is not something a D-Grasp label file holds"
+                    )
+                self.stack.append(self.stack.pop().read(self, self.ensure_native_byte_order))
+            elif isinstance(top, numpy_pickle.NDArrayWrapper):
+                raise pickle.UnpicklingError("a joblib file older than joblib 0.10")
+
+        dispatch: ClassVar[dict] = dict(numpy_pickle.NumpyUnpickler.dispatch)
+        dispatch[pickle.BUILD[0]] = load_build
+
     if not path.is_file():
         raise GraspFileError(f"{path}: no such file (a D-Grasp dexycb_*_labels.pkl)")
     try:
@@ -328,7 +356,7 @@ def _restricted_joblib_load(path: Path) -> Any:
     except GraspFileError:
         raise
     except (pickle.UnpicklingError, EOFError, ValueError, TypeError, OSError, KeyError,
-            AttributeError, IndexError) as exc:  # fmt: skip
+            AttributeError, IndexError, ImportError) as exc:  # fmt: skip
         raise GraspFileError(
             f"{path}: not a readable D-Grasp label file (a joblib pickle): "
             f"{type(exc).__name__}: {exc}"

@@ -111,9 +111,15 @@ class ManoHandConfig:
     def __post_init__(self) -> None:
         for name in ("finger_force", "thumb_force"):
             value = getattr(self, name)
-            triple = (value,) * 3 if np.isscalar(value) else tuple(value)
+            try:
+                triple = (value,) * 3 if np.ndim(value) == 0 else tuple(np.ravel(value))
+            except Exception:  # not a number nor a sequence
+                triple = ()
             if len(triple) != 3 or not all(
-                isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v > 0
+                isinstance(v, (int, float, np.floating, np.integer))
+                and not isinstance(v, (bool, np.bool_))
+                and np.isfinite(v)
+                and v > 0
                 for v in triple
             ):
                 raise SemGraspError(
