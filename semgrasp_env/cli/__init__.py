@@ -15,6 +15,7 @@ Exit codes:
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -69,6 +70,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"semgrasp-env {args.command}: error: {_os_error(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
+        # The command has cleaned up; a second Ctrl-C while the interpreter shuts down
+        # would otherwise end it by SIGINT (exit -2) instead of 130.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         print(f"semgrasp-env {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
 
