@@ -328,3 +328,32 @@ def test_formation_error_tells_a_grasp_taken_from_one_the_object_blocked():
     assert final[0]["is_success"] and final[1]["is_success"]
     assert final[0]["formation_error_m"] < 0.01
     assert final[1]["formation_error_m"] > 0.02
+
+
+def test_the_release_state_is_the_simulation_as_the_close_ends(env):
+    """env.unwrapped.release_state: captured once per episode, just before the object is
+    let go (weld still active), it restores that exact simulation on a fresh MjData."""
+    u = env.unwrapped
+    policy = ScriptedGrasp(env)
+    obs, _ = env.reset(seed=0, options={"grasp_index": 0})
+    assert u.release_state is None
+    before = None
+    while True:
+        if before is None and u._schedules[u._step_count + 1].released:
+            d = u._scene.data
+            before = (d.qpos.copy(), d.qvel.copy(), d.ctrl.copy())
+        obs, _, terminated, truncated, _ = env.step(policy(obs))
+        if terminated or truncated:
+            break
+    release = u.release_state
+    assert before is not None and release is not None and release.grasp_index == 0
+    m = u._scene.model
+    fresh = mujoco.MjData(m)
+    mujoco.mj_setState(m, fresh, release.state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    np.testing.assert_array_equal(fresh.qpos, before[0])
+    np.testing.assert_array_equal(fresh.qvel, before[1])
+    np.testing.assert_array_equal(fresh.ctrl, before[2])
+    assert fresh.eq_active[u._scene.weld] == 1  # the object still held
+    assert u._scene.data.eq_active[u._scene.weld] == 0  # the episode let it go
+    env.reset(seed=0)
+    assert u.release_state is None

@@ -182,3 +182,21 @@ def test_hand_holds_its_pose_under_position_control():
         mujoco.mj_step(m, d)
     assert np.all(np.isfinite(d.qpos))
     assert np.abs(d.qpos - target).max() < 1e-3
+
+
+def test_finger_torque_limits_follow_the_joint_level():
+    """MCP/PIP/DIP of the fingers and CMC/MCP/IP of the thumb get their own limits."""
+    from semgrasp_env.errors import SemGraspError
+    from semgrasp_env.mano.model import ManoHandConfig
+
+    m = hand_model(ManoHandConfig(finger_force=(1.0, 0.6, 0.35), thumb_force=(1.5, 1.0, 0.6)))
+    for finger, force in (("index", (1.0, 0.6, 0.35)), ("pinky", (1.0, 0.6, 0.35)),
+                          ("thumb", (1.5, 1.0, 0.6))):  # fmt: skip
+        for level in range(3):
+            for axis in "xyz":
+                limits = m.actuator(f"{finger}{level + 1}_{axis}").forcerange
+                np.testing.assert_allclose(limits, [-force[level], force[level]])
+    assert hand_model(ManoHandConfig(finger_force=0.8)).actuator("ring3_y").forcerange[1] == 0.8
+    for bad in (None, True, "1.0", (1.0, 0.6), (1.0, -0.6, 0.3), float("inf")):
+        with pytest.raises(SemGraspError, match="finger_force"):
+            ManoHandConfig(finger_force=bad)

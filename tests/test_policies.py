@@ -263,6 +263,30 @@ def test_load_errors_name_the_file_and_the_fix(tmp_path, run_dir):
         policies.load(lone)
 
 
+def test_the_scripted_baseline_keeps_the_squeeze_the_policy_was_trained_with(run_dir, tmp_path):
+    """Residual policies add ScriptedGrasp back: squeeze 0 for -v1 runs (policy.json says
+    so); a -v0 run (no press then, squeeze 0.3) keeps its 0.3 even without the field."""
+    policy = policies.load(run_dir)
+    assert policy.metadata["scripted_squeeze"] == 0.0 and not policy.trained_on_v0
+    assert policy._scripted.squeeze == 0.0
+    old = tmp_path / "v0"
+    old.mkdir()
+    for name in (layout.MODEL, layout.VECNORMALIZE):
+        (old / name).write_bytes((run_dir / name).read_bytes())
+    meta = json.loads((run_dir / layout.METADATA).read_text())
+    meta["env_id"] = meta["env_id"].replace("-v1", "-v0")
+    del meta["scripted_squeeze"]
+    (old / layout.METADATA).write_text(json.dumps(meta))
+    v0 = policies.load(old)
+    assert v0.trained_on_v0 and v0._scripted.squeeze == 0.3
+    env = policies.make_env("mano", GRASPS)
+    obs, _ = env.reset(seed=0)
+    for _ in range(40):  # into the close, where the squeeze acts
+        obs, *_ = env.step(policy(obs))
+    env.close()
+    assert not np.allclose(v0(obs), policy(obs))  # the baselines differ, the model is one
+
+
 def test_shipped_names_load_or_say_they_are_not_shipped_yet():
     for name in policies.SHIPPED:
         if (policies.loading.shipped_dir(name) / layout.MODEL).is_file():

@@ -89,6 +89,13 @@ def test_scores_writes_the_contract_and_resumes(tmp_path):
     # Another run in the same folder is refused.
     with pytest.raises(ResultsError, match="another run"):
         score_grasps(grasps, out, seed=1, **FAST)
+    # So is a folder scored under other dynamics (the env ids the manifest records).
+    manifest = json.loads((out / "run.json").read_text())
+    assert manifest["env_ids"] == {"mano": "SemGrasp/MANOLift-v1"}
+    manifest["env_ids"]["mano"] = "SemGrasp/MANOLift-v0"
+    (out / "run.json").write_text(json.dumps(manifest))
+    with pytest.raises(ResultsError, match=r"env_ids.*MANOLift-v0"):
+        score_grasps(grasps, out, pictures=0, **FAST)
 
 
 def test_partly_malformed_file_scores_the_good_entries(tmp_path, capsys):

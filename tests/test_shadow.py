@@ -233,3 +233,29 @@ def test_building_the_hand_does_not_import_gymnasium_robotics():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
     assert "notice" not in out.stderr.lower()
+
+
+@pytest.mark.parametrize("with_object", [False, True])
+def test_the_lift_retargets_with_the_object_only_when_asked(monkeypatch, with_object):
+    """fit_with_object=False (default) fits the keypoints alone, as the retarget CLI does;
+    True passes the object's hulls to the fit's penetration loss."""
+    import gymnasium as gym
+
+    from semgrasp_env import retarget
+
+    seen = []
+    real = retarget.to_shadow
+
+    def spy(grasps, object=None, **kwargs):
+        seen.append(object)
+        return real(grasps, object=object, **kwargs)
+
+    monkeypatch.setattr(retarget, "to_shadow", spy)
+    env = gym.make("SemGrasp/ShadowLift-v1", fit_with_object=with_object)
+    env.unwrapped.placement(0)
+    env.close()
+    assert len(seen) == 1
+    if with_object:
+        assert seen[0] and all(np.asarray(h).shape[1] == 3 for h in seen[0])
+    else:
+        assert seen[0] is None
