@@ -285,13 +285,18 @@ def test_best_policy_is_the_shipped_one_only_where_its_card_beats_the_scripted(
     (folder / "model.zip").write_bytes(b"PK")  # resolving checks presence, not content
     assert policy_mod.best_policy("mano") == "scripted"  # no measurement in its card
 
-    def card(policy_rate, scripted_rate):
+    def card(policy_rate, scripted_rate, **meta):
         heldout = {"n": 18, "policy_success_rate": policy_rate}
         heldout["scripted_success_rate"] = scripted_rate
-        (folder / "policy.json").write_text(json.dumps({"evaluation": {"held-out": heldout}}))
+        meta["evaluation"] = {"held-out": heldout}
+        (folder / "policy.json").write_text(json.dumps(meta))
 
     card(0.6, 0.5)  # 10 points above: the margin of "beats the scripted baseline"
     assert policy_mod.best_policy("mano") == "mano"
+    card(0.6, 0.5, env_id="SemGrasp/MANOLift-v1")
+    assert policy_mod.best_policy("mano") == "mano"
+    card(0.6, 0.5, env_id="SemGrasp/MANOLift-v0")  # measured under other dynamics
+    assert policy_mod.best_policy("mano") == "scripted"
     card(0.55, 0.5)
     assert policy_mod.best_policy("mano") == "scripted"
     card(0.3, 0.4)

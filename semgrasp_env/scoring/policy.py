@@ -221,10 +221,13 @@ def best_policy(hand: str) -> str:
     The shipped policy counts as the better one only if its model card measured a held-out
     success at least :data:`BEATS_SCRIPTED_BY` above the scripted controller's
     (``evaluation["held-out"]`` in its ``policy.json``, written by ``policies.shipping``;
-    the margin by which issue 7 defines "beats the scripted baseline"); otherwise, or
-    without a shipped policy, it is the scripted controller.
+    the margin by which issue 7 defines "beats the scripted baseline"), in the environment
+    ``hand`` is scored in (a card of a ``-v0`` policy measured other dynamics); otherwise,
+    or without a shipped policy, it is the scripted controller.
     """
     import json
+
+    from semgrasp_env.scoring.envs import HAND_ENV_IDS
 
     try:
         resolve_policy(hand, hand)
@@ -234,7 +237,8 @@ def best_policy(hand: str) -> str:
         meta = json.loads((shipped_policy_dir(hand) / "policy.json").read_text())
         heldout = meta["evaluation"]["held-out"]
         margin = heldout["policy_success_rate"] - heldout["scripted_success_rate"]
-        better = margin >= BEATS_SCRIPTED_BY - 1e-9
+        same_env = meta.get("env_id", HAND_ENV_IDS[hand]) == HAND_ENV_IDS[hand]
+        better = same_env and margin >= BEATS_SCRIPTED_BY - 1e-9
     except (OSError, ValueError, KeyError, TypeError):
         better = False
     return hand if better else "scripted"
