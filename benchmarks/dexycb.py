@@ -92,6 +92,7 @@ def _levers():
         "no press": ({"grasp_close": CloseConfig(press_m=0.0)}, True),
         "press 8 mm": ({"grasp_close": CloseConfig(press_m=0.008)}, False),
         "press 18 mm": ({"grasp_close": CloseConfig(press_m=0.018)}, False),
+        "press reach 3 mm": ({"grasp_close": CloseConfig(press_reach_m=0.003)}, True),
         "press reach 8 mm": ({"grasp_close": CloseConfig(press_reach_m=0.008)}, True),
         "press reach 12 mm": ({"grasp_close": CloseConfig(press_reach_m=0.012)}, True),
         "no thumb pre-shape (flat open hand)": (
@@ -149,18 +150,39 @@ def _run_levers(grasps, broken, split, workers) -> None:
     opened, back = broken["opened half way"], broken["wrist 3 cm back"]
     source = {c.id: g.id for copies in (opened, back) for c, g in zip(copies, grasps,
                                                                        strict=True)}  # fmt: skip
+    # Per grasp, whether any setting lifted it: a ceiling of the scripted close over them.
+    union = {"labels": {}, "opened": {}, "back": {}}
+    best = ("", -1.0)
     for name, (kwargs, with_broken) in _levers().items():
         t0 = time.perf_counter()
         ok = rate(grasps, kwargs)
         cells = [_halves(ok, split, lambda i: i)]
-        for copies in (opened, back):
+        _merge(union["labels"], ok)
+        if np.mean(list(ok.values())) > best[1]:
+            best = (name, float(np.mean(list(ok.values()))))
+        for key, copies in (("opened", opened), ("back", back)):
             if with_broken:
                 okc = rate(copies, kwargs)
                 cells.append(_halves(okc, split, lambda i: source[i]))
+                _merge(union[key], okc)
             else:
                 cells.append("")
         print(f"| {name} | {' | '.join(cells)} |  <!-- {time.perf_counter() - t0:.0f} s -->",
               flush=True)  # fmt: skip
+    n_broken = sum(with_broken for _kwargs, with_broken in _levers().values())
+    print(
+        f"\nbest single setting: {best[0]} ({100 * best[1]:.1f} %)\n"
+        f"some setting lifts it (union over the {len(_levers())} settings, a per-grasp "
+        f"ceiling of the scripted close): labels {_halves(union['labels'], split, lambda i: i)}"
+        f" %; over the {n_broken} settings run on the broken copies: opened half way "
+        f"{_halves(union['opened'], split, lambda i: source[i])} %, wrist 3 cm back "
+        f"{_halves(union['back'], split, lambda i: source[i])} %"
+    )
+
+
+def _merge(into: dict, ok: dict) -> None:
+    for key, held in ok.items():
+        into[key] = into.get(key, False) or bool(held)
 
 
 def _halves(ok: dict, split, source) -> str:
