@@ -9,8 +9,8 @@
 # of 256 gave approx_kl 1-50 on the 51-D MANO action, lr 1e-4 learned slowest);
 # log_std_init -2 (std 0.14 of the [-1, 1] residual): with -1 (std 0.37) exploration noise
 # broke grasps (training-rollout success ~10 % against 44-50 % deterministic); -2 gave 30 %.
-# env_wrapper: actions are residuals on the scripted baseline (ScriptedGrasp: approach,
-# squeeze past the reference, lift), so training starts from the baseline's success
+# env_wrapper: actions are residuals on the scripted baseline (ScriptedGrasp: the env's
+# approach, close, press and lift), so training starts from the baseline's success
 # instead of from a hand that only touches the object; policies.load adds it back.
 
 SemGrasp/MANOLift-v1: &lift-defaults

@@ -167,14 +167,16 @@ class ShadowLiftHand(LiftHand):
     id. By default the fit uses the grasp's keypoints alone, exactly as
     ``semgrasp-env retarget`` does: with the object's hulls in the fit (its penetration
     loss, ``fit_with_object=True``) the digits are pushed off the grasp, and the scripted
-    lift held fewer of D-Grasp's 376 DexYCB labels (52.9 % against 60.1 %); the close's
+    lift held fewer of D-Grasp's 376 DexYCB labels (52.9 % against 60.1 %, measured ad hoc
+    under an earlier ``-v1`` setting; ``benchmarks/dexycb.py`` has today's); the close's
     press (:mod:`semgrasp_env.envs.grasp_close`) brings them onto the surface instead.
 
     The lift scenes stiffen the model's finger position servos (gymnasium-robotics tunes
     them for in-hand reorientation: kp 1 N m/rad) and give its collision geoms the
     MANO-like hand's contact model (condim 4, torsional friction 0.01); the servos keep
     the model's force limits (0.7-2.4 N m). kp 15 as for the MANO-like hand: on the DexYCB
-    labels 46.8 % held with kp 5 (object-aware fits), 52.9 % with kp 15 (the same with 30).
+    labels 46.8 % held with kp 5 (object-aware fits), 52.9 % with kp 15 (the same with 30;
+    ad hoc, under the same earlier setting).
 
     Args:
         fits: Precomputed fits by grasp id (optional).

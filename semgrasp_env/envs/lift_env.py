@@ -78,10 +78,11 @@ class Placement(NamedTuple):
         wrist_position: World position (3,) of the wrist body at the reference.
         goal_keypoints: The hand's keypoint sites at the reference, object frame (K, 3).
         open_qpos: The open hand of the approach (world qpos, reference wrist): fingers
-            flat, the thumb opened away from the object (:func:`~semgrasp_env.envs.
-            grasp_close.preshape_qpos`).
-        press: qpos offsets of the press past the reference (:func:`~semgrasp_env.envs.
-            grasp_close.press_offsets`; 0 for digits off the object).
+            flat, the thumb opened away from the object
+            (:func:`~semgrasp_env.envs.grasp_close.preshape_qpos`).
+        press: qpos offsets of the press past the reference
+            (:func:`~semgrasp_env.envs.grasp_close.press_offsets`; 0 for digits off the
+            object).
     """
 
     scene: LiftScene
