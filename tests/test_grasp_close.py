@@ -121,6 +121,31 @@ def test_a_digit_beyond_the_press_reach_is_not_pressed():
     assert press_offsets(model, data, chains, obj, wide)[6] < 0
 
 
+def test_a_digit_touching_with_its_base_only_is_not_pressed():
+    """The press needs the fingertip (the digit's last link) within reach: a finger whose
+    base touches and whose tip points away is left as the grasp has it."""
+    _model, _data, chains, obj = _scene()
+    # The same digit, its proximal link (a sphere 3 mm off the box) listed before the tip.
+    spec = mujoco.MjSpec.from_string(SCENE)
+    spec.body("proximal").add_geom(name="base", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                                   size=[0.005, 0, 0], pos=[-0.036, 0, 0])  # fmt: skip
+    spec.body("tip").pos = [-0.036, 0, 0.06]  # the tip 6 cm above the box's top
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    link_of_geom = np.full(model.ngeom, -1)
+    link_of_geom[model.geom("palm").id] = 0
+    link_of_geom[model.geom("base").id] = 1
+    link_of_geom[model.geom("tip").id] = 2
+    chains = chains._replace(digits={"index": ((1, 2), (6,))}, link_of_geom=link_of_geom)
+    _pose(model, data, np.zeros(8))
+    (contact,) = digit_contacts(model, data, chains, obj).values()
+    assert contact.distance == pytest.approx(0.003, abs=1e-6)  # the base is within reach
+    assert not np.any(press_offsets(model, data, chains, obj, CloseConfig()))
+    # Were the touching link the digit's last, it would press.
+    touching = chains._replace(digits={"index": ((2, 1), (6,))})
+    assert press_offsets(model, data, touching, obj, CloseConfig())[6] < 0
+
+
 def test_the_thumb_opens_preshape_m_away_from_the_object():
     model, data, chains, obj = _scene(digit="thumb", coupled={6: (7, 2.0)})
     reference = np.zeros(8)

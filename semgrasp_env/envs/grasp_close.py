@@ -12,13 +12,16 @@ in ten. Two rules make the close robust to that without repairing grasps that ar
   lies beside the index finger, in the palm's plane, and at the wrist reference it is
   inside the object for 10 % of the DexYCB labels; closing from there drives it through
   the object (5 % of those labels held against 55 % of the others).
-- **Press** (:func:`press_offsets`): every digit whose closest link is within
-  ``press_reach_m`` of the object at the reference aims ``press_m`` further along the
-  contact normal, into the object (damped least squares on the digit's joints). Stopped on
-  the surface, the digit then pushes with its servo, capped by the joint's torque limit,
-  whatever the depth of the reference: what a hand does when it closes until contact and
-  squeezes. Digits further than ``press_reach_m`` keep their reference: a grasp whose
-  fingers are off the object is not closed for it.
+- **Press** (:func:`press_offsets`): every digit whose last link (the fingertip's) is
+  within ``press_reach_m`` of the object at the reference aims its closest point
+  ``press_m`` further along the contact normal, into the object (damped least squares on
+  the digit's joints). Stopped on the surface, the digit then pushes with its servo, capped
+  by the joint's torque limit, whatever the depth of the reference: what a hand does when
+  it closes until contact and squeezes. Other digits keep their reference: a grasp whose
+  fingertips are off the object is not closed for it, even where a finger's base still
+  touches (pressing those curled half-opened fingers around large objects: with the
+  digit's closest link as the rule 13.3 % of such broken copies of the DexYCB labels held,
+  with the fingertip's 9.8 %, for 69.7 % of the labels against 69.4 %).
 
 Both are computed once per grasp, at the reference, from the hand's collision geoms and the
 object's hulls (``mujoco.mj_geomDistance``) and Jacobians (``mujoco.mj_jac``).
@@ -57,10 +60,10 @@ class CloseConfig:
         press_m: How far past the object's surface a pressing digit aims, along the
             contact normal at the reference. 12 mm: the best of 8, 12 and 18 mm on the
             DexYCB labels (``benchmarks/dexycb.py``).
-        press_reach_m: Digits whose closest link is within this distance of the object at
+        press_reach_m: Digits whose last link is within this distance of the object at
             the reference press (penetrating ones included). 5 mm: wider reaches repair
-            copies whose fingers were opened half way (8 mm: 24 % of them held, 5 mm:
-            14 %) for one or two points of the originals.
+            copies whose fingers were opened half way for one or two points of the
+            originals (``benchmarks/dexycb.py --levers``).
         preshape_m: How far from the object the thumb opens before the close.
         damping: Damping of the least-squares step from a point motion to joint angles
             (m²).
@@ -194,15 +197,21 @@ def press_offsets(
     """Hand qpos offsets (len(hand_qpos),) of the press, at ``data`` posed at the reference
     (kinematics and centres of mass computed: ``mj_kinematics`` + ``mj_comPos``).
 
-    Each digit within ``press_reach_m`` of the object gets the joint change that moves its
-    closest point ``press_m`` further into the object (see the module docstring); the other
-    entries are 0. Offsets are not clipped: the caller keeps targets inside the ranges.
+    Each digit whose last link is within ``press_reach_m`` of the object gets the joint
+    change that moves its closest point ``press_m`` further into the object (see the module
+    docstring); the other entries are 0. Offsets are not clipped: the caller keeps targets
+    inside the ranges.
     """
     out = np.zeros(len(chains.hand_qpos))
     for name, contact in digit_contacts(model, data, chains, object_geoms).items():
         if contact.distance >= config.press_reach_m:
-            continue
-        cols = np.asarray(chains.digits[name][1])
+            continue  # the whole digit is off the object
+        links, cols = chains.digits[name]
+        tip = chains._replace(digits={name: (links[-1:], cols)})
+        tip_contact = digit_contacts(model, data, tip, object_geoms).get(name)
+        if tip_contact is None or tip_contact.distance >= config.press_reach_m:
+            continue  # only the finger's base touches
+        cols = np.asarray(cols)
         out += _step(model, data, chains, cols, contact, config.press_m * contact.normal,
                      config.damping)  # fmt: skip
     return out
