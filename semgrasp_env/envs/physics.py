@@ -37,9 +37,9 @@ class PhysicsConfig:
         cone: Friction cone, "pyramidal" or "elliptic".
         impratio: Ratio of frictional to normal constraint impedance (>1 reduces slip). 30:
             MuJoCo's soft friction lets a held object creep; on D-Grasp's 376 DexYCB labels
-            (MANO-like hand, scripted) impratio 10 held 66.0 %, 30 holds 69.4 %, as many as
-            5 no-slip iterations on top of impratio 10 (69.9 %) at ~1.25x their speed
-            (``benchmarks/physics_settings.py``).
+            (MANO-like hand, scripted) impratio 10 held 66.2 %, 30 holds 69.7 %, about as
+            many as 5 no-slip iterations on top of impratio 10 (70.2 %) at ~1.34x their
+            speed (``benchmarks/physics_settings.py``).
         iterations: Main solver iterations.
         ls_iterations: Line-search iterations.
         noslip_iterations: Extra no-slip solver iterations (0: off; see ``impratio``).
