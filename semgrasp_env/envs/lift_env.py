@@ -399,7 +399,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._q, self._qd = d.qpos[scene.finger_qpos], d.qvel[scene.finger_qvel]
         self._sd = d.sensordata[scene.sensors]
         self._released = False
-        self.release_state: ReleaseState | None = None
+        self.release_state = None
         self._formation_error = math.nan
         self._rel_traj: list[NDArray] = []
         self._z_traj: list[float] = []

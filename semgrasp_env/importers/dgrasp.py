@@ -249,8 +249,8 @@ def import_dgrasp(
 
     Each YCB model ``<meshes>/<ycb name>/textured_meshlab.obj`` is registered as
     ``ycb_<name>`` (e.g. ``ycb_mug``) unless an object of that name is registered already
-    from the same mesh; a registered one whose mass differs is re-registered with the new
-    mass (its hulls come from the cache).
+    from the same mesh; of a registered one whose mass differs only the mass is rewritten
+    (:func:`~semgrasp_env.objects.registry.ensure_registered`).
 
     Args:
         labels_path: The ``dexycb_*_labels.pkl`` file.

@@ -239,7 +239,8 @@ class PhysicalProbe:
         )
         if release is None or release.grasp_index != index:
             release = self.scripted_release(index)
-        return PhysicalMetrics(100.0 * depth, 1e6 * volume, self._displacement(scene, release))
+        displacement = self._displacement(scene, data, release)
+        return PhysicalMetrics(100.0 * depth, 1e6 * volume, displacement)
 
     def scripted_release(self, index: int):
         """The :class:`~semgrasp_env.envs.lift_env.ReleaseState` of grasp ``index`` under
@@ -254,11 +255,10 @@ class PhysicalProbe:
                 break
         return env.release_state
 
-    def _displacement(self, scene, release) -> float | None:
+    def _displacement(self, scene, data, release) -> float | None:
         if release is None:  # the episode ended before its release (unstable)
             return None
         m = scene.model
-        data = self._state(scene)[0]
         mujoco.mj_setState(m, data, release.state, mujoco.mjtState.mjSTATE_INTEGRATION)
         data.eq_active[scene.weld] = 0  # released
         data.mocap_pos[scene.table_mocap] = [0.0, 0.0, -10.0]  # no table
