@@ -5,6 +5,8 @@ Quick use::
     from semgrasp_env import retarget
     fits = retarget.to_shadow(keypoints)          # (N, 21, 3) object-frame MANO keypoints
     fits = retarget.to_shadow(grasps)             # or ReferenceGrasps (anything with keypoints())
+    fits = retarget.to_shadow(grasps, object=hulls)  # + the contact stage on the object
+    frames = retarget.to_shadow_sequence(motion)  # (T, 21, 3): warm-started, smoothed
     retarget.save_fits("fits.npz", fits); fits = retarget.load_fits("fits.npz")
 
 Configure with :class:`RetargetConfig` (validated, immutable; ``config.build()`` gives a
@@ -13,8 +15,9 @@ pose in the object frame), per-keypoint residuals, the largest joint-limit and c
 violations, the iterations and an ``unreachable`` flag.
 """
 
-from semgrasp_env.retarget.api import retargeter, to_shadow
+from semgrasp_env.retarget.api import retargeter, to_shadow, to_shadow_sequence
 from semgrasp_env.retarget.config import RetargetConfig
+from semgrasp_env.retarget.contact_map import CONTACT_PARTS, ContactPart, mano_contacts
 from semgrasp_env.retarget.coupling import Coupling, coupling_from_model
 from semgrasp_env.retarget.coupling_limit import CouplingLimit
 from semgrasp_env.retarget.errors import FitsFileError, RetargetConfigError, RetargetInputError
@@ -29,7 +32,9 @@ from semgrasp_env.retarget.keypoint_map import (
 from semgrasp_env.retarget.solver import Retargeter
 
 __all__ = [
+    "CONTACT_PARTS",
     "KEYPOINT_MAP",
+    "ContactPart",
     "Coupling",
     "CouplingLimit",
     "FitsFileError",
@@ -44,8 +49,10 @@ __all__ = [
     "coupling_from_model",
     "keypoints_from_targets",
     "load_fits",
+    "mano_contacts",
     "retargeter",
     "save_fits",
     "targets_from_keypoints",
     "to_shadow",
+    "to_shadow_sequence",
 ]

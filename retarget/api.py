@@ -13,7 +13,7 @@ from semgrasp_env.retarget.fit import ShadowFit
 from semgrasp_env.retarget.geometry import as_signed_distance
 from semgrasp_env.retarget.solver import Retargeter, check_keypoints
 
-__all__ = ["retargeter", "to_shadow"]
+__all__ = ["retargeter", "to_shadow", "to_shadow_sequence"]
 
 
 @lru_cache(maxsize=4)
@@ -79,7 +79,7 @@ def to_shadow(
             ``keypoints()`` method returning (21, 3) (e.g. ``ReferenceGrasp``; their ``id``
             and ``object`` are copied into the fits).
         config: The retargeting configuration (default ``RetargetConfig()``).
-        object: Optional object geometry for the penetration loss, in the object frame:
+        object: Optional object geometry for the contact stage, in the object frame:
             one geometry for all grasps (a signed-distance callable, hull vertices (V, 3),
             a sequence of hulls; see :func:`retarget.geometry.as_signed_distance`), or a
             mapping from object name to geometry, looked up with each grasp's ``object``.
@@ -110,3 +110,31 @@ def to_shadow(
     if n == 0:
         return []
     return retargeter(config).fit_many(kp, sdfs, ids=ids, objects=objects, progress=progress)
+
+
+def to_shadow_sequence(
+    keypoints: Any,
+    *,
+    config: RetargetConfig | None = None,
+    object: Any = None,
+    progress: bool = False,
+) -> list[ShadowFit]:
+    """Retarget a motion: each frame warm-starts from the last, joint changes regularised.
+
+    Args:
+        keypoints: (T, 21, 3) MANO keypoints per frame, metres, one fixed frame (DESIGN.md
+            keypoint order).
+        config: The retargeting configuration (``velocity_weight`` sets the smoothing).
+        object: Optional object geometry in that frame (as for :func:`to_shadow`) for
+            the contact stage of every frame.
+        progress: Show a tqdm progress bar on stderr.
+
+    Returns:
+        One :class:`ShadowFit` per frame (``id`` the frame index); see
+        :meth:`Retargeter.fit_sequence`.
+
+    Raises:
+        RetargetInputError: For malformed keypoints or geometry.
+    """
+    kp = check_keypoints(keypoints, batched=True)
+    return retargeter(config).fit_sequence(kp, as_signed_distance(object), progress=progress)

@@ -52,9 +52,23 @@ class RetargetConfig:
             constraint (exact: the tendon length is linear in the joints).
         posture_weight: Weight of the posture regulariser pulling the finger joints to
             the relaxed hand, each at the middle of its range (per radian).
-        penetration_weight: Weight of the penetration loss when an object is given (per
-            metre of depth).
-        penetration_clearance_m: Extra clearance the penetration loss keeps, metres.
+        penetration_weight: Weight of the contact stage's penetration loss (per metre of
+            depth beyond what a link may reach into the object).
+        penetration_clearance_m: How far links off the object's contacts keep clear of
+            its surface in the contact stage, metres.
+        contact_weight: Weight of the contact task (per metre of gap error): the links
+            standing for MANO parts in contact are driven to ``contact_target_m``.
+        contact_target_m: Signed distance the contact links' surfaces are driven to,
+            metres (negative: pressing in; in [-0.002, 0.001]).
+        contact_allowance_m: How deep contact links may reach into the object before
+            the penetration loss acts, metres (in [0, 0.002]; >= ``-contact_target_m``).
+        contact_threshold_m: A MANO part within this distance of the object is in
+            contact (:mod:`retarget.contact_map`), metres.
+        contact_iterations: Iteration budget of the contact stage (it runs after the
+            keypoint fit, only when an object is given); 0 skips it.
+        velocity_weight: Sequences (:meth:`Retargeter.fit_sequence`): weight of each
+            joint's change from the previous frame (per radian; per metre for the wrist
+            translation).
         max_iterations: Iteration budget (one mink QP per iteration).
         step_tol_rad: Stop when the largest joint step is below this (rad or m).
         damping: mink's global Levenberg-Marquardt damping.
@@ -79,7 +93,13 @@ class RetargetConfig:
     hard_coupling: bool = True
     posture_weight: float = 1e-3
     penetration_weight: float = 2.0
-    penetration_clearance_m: float = 0.0
+    penetration_clearance_m: float = 0.001
+    contact_weight: float = 5.0
+    contact_target_m: float = -0.0005
+    contact_allowance_m: float = 0.001
+    contact_threshold_m: float = 0.003
+    contact_iterations: int = 8
+    velocity_weight: float = 0.03
     max_iterations: int = 8
     step_tol_rad: float = 1e-3
     damping: float = 1e-6
@@ -90,10 +110,17 @@ class RetargetConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("max_iterations",):
-                if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            if f.name in ("max_iterations", "contact_iterations"):
+                least = 1 if f.name == "max_iterations" else 0
+                if isinstance(value, bool) or not isinstance(value, int) or value < least:
                     raise RetargetConfigError(
-                        f"RetargetConfig.{f.name} must be an integer >= 1, got {value!r}"
+                        f"RetargetConfig.{f.name} must be an integer >= {least}, got {value!r}"
+                    )
+            elif f.name == "contact_target_m":
+                if not _finite_number(value) or not -0.002 <= value <= 0.001:
+                    raise RetargetConfigError(
+                        "RetargetConfig.contact_target_m must be in [-0.002, 0.001] m "
+                        f"(negative presses in), got {value!r}"
                     )
             elif f.name == "hard_coupling":
                 if not isinstance(value, bool):
@@ -137,6 +164,12 @@ class RetargetConfig:
         if self.limit_margin_rad > 0.5:
             raise RetargetConfigError(
                 f"RetargetConfig.limit_margin_rad must be <= 0.5 rad, got {self.limit_margin_rad}"
+            )
+        if self.contact_allowance_m > 0.002 or self.contact_allowance_m < -self.contact_target_m:
+            raise RetargetConfigError(
+                "RetargetConfig.contact_allowance_m must be in [-contact_target_m, 0.002] m "
+                f"(contact links press {-self.contact_target_m} m in), got "
+                f"{self.contact_allowance_m}"
             )
         if self.step_tol_rad <= 0.0:
             raise RetargetConfigError("RetargetConfig.step_tol_rad must be > 0")

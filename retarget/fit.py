@@ -41,6 +41,12 @@ class ShadowFit(NamedTuple):
     """The grasp's object when known."""
     keypoints: NDArray[np.float64] | None = None
     """(21, 3) the MANO keypoints that were fitted (object frame, metres)."""
+    contacts: NDArray[np.bool_] | None = None
+    """(16,) which MANO parts touch the object (:data:`retarget.contact_map.CONTACT_PARTS`
+    order; None without an object)."""
+    contact_gaps: NDArray[np.float64] | None = None
+    """(16,) signed distance of each contact part's Shadow links to the object at the fit,
+    metres, negative inside (None without an object)."""
 
     @property
     def tip_residuals(self) -> NDArray[np.float64]:

@@ -6,7 +6,7 @@ Format (``.npz``, no pickled objects; N = number of grasps):
 array                       shape, dtype  meaning
 ==========================  ============  =============================================
 ``format``                  (), str       ``"semgrasp-env/shadow-fits"``
-``version``                 (), int       1
+``version``                 (), int       2
 ``joint_names``             (28,), str    qpos layout (``semgrasp_env.shadow.JOINT_NAMES``)
 ``keypoint_names``          (21,), str    keypoint order of ``residuals``/``keypoints``
 ``id``                      (N,), str     grasp ids (index when the input had none)
@@ -19,6 +19,11 @@ array                       shape, dtype  meaning
 ``coupling_violation``      (N,) f8       m of coupling-tendon length outside its range
 ``penetration``             (N,) f8       deepest hand-object penetration, m (0: no object)
 ``iterations``              (N,) i8       mink iterations used
+``contacts``                (N, 16) bool  MANO parts touching the object
+                                          (``retarget.contact_map.CONTACT_PARTS``;
+                                          all False without an object)
+``contact_gaps``            (N, 16) f8    each part's Shadow links' distance to the
+                                          object at the fit, m (NaN: no object)
 ``unreachable``             (N,) bool     a fingertip residual exceeded the tolerance
 ``config``                  (), str       the RetargetConfig used, as JSON
 ==========================  ============  =============================================
@@ -37,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 from semgrasp_env.retarget.config import RetargetConfig
+from semgrasp_env.retarget.contact_map import CONTACT_PARTS
 from semgrasp_env.retarget.errors import FitsFileError
 from semgrasp_env.retarget.fit import ShadowFit
 
@@ -46,7 +52,7 @@ from semgrasp_env.shadow.constants import JOINT_NAMES, NQ
 __all__ = ["FITS_FORMAT", "FITS_VERSION", "load_fits", "save_fits"]
 
 FITS_FORMAT = "semgrasp-env/shadow-fits"
-FITS_VERSION = 1
+FITS_VERSION = 2
 
 _PER_GRASP = {
     "qpos": ((NQ,), np.float64),
@@ -57,6 +63,8 @@ _PER_GRASP = {
     "penetration": ((), np.float64),
     "iterations": ((), np.int64),
     "unreachable": ((), np.bool_),
+    "contacts": ((len(CONTACT_PARTS),), np.bool_),
+    "contact_gaps": ((len(CONTACT_PARTS),), np.float64),
 }
 
 
@@ -98,7 +106,9 @@ def save_fits(
         rows = []
         for f in fits:
             value = getattr(f, name)
-            rows.append(np.full(shape, np.nan) if value is None else np.asarray(value))
+            if value is None:
+                value = np.zeros(shape, dtype) if dtype is np.bool_ else np.full(shape, np.nan)
+            rows.append(np.asarray(value))
         arrays[name] = np.array(rows, dtype=dtype).reshape((n, *shape))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -152,6 +162,8 @@ def load_fits(path: str | os.PathLike) -> list[ShadowFit]:
     fits = []
     for i in range(n):
         kp = arrays["keypoints"][i]
+        gaps = arrays["contact_gaps"][i]
+        no_object = bool(np.isnan(gaps).all())
         fits.append(
             ShadowFit(
                 qpos=arrays["qpos"][i].copy(),
@@ -164,6 +176,8 @@ def load_fits(path: str | os.PathLike) -> list[ShadowFit]:
                 id=str(arrays["id"][i]),
                 object=str(arrays["object"][i]) or None,
                 keypoints=None if np.isnan(kp).all() else kp.copy(),
+                contacts=None if no_object else arrays["contacts"][i].copy(),
+                contact_gaps=None if no_object else gaps.copy(),
             )
         )
     return fits

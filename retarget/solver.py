@@ -15,11 +15,18 @@ Per grasp (see :meth:`Retargeter.fit`):
    over the tasks: keypoints (:class:`retarget.tasks.KeypointTask`), palm orientation
    (:class:`mink.FrameTask`), joint-limit loss (:class:`retarget.tasks.JointLimitTask`),
    distal coupling (:class:`retarget.tasks.CouplingTask`), posture
-   (:class:`mink.PostureTask`) and, with an object, penetration
-   (:class:`retarget.tasks.PenetrationTask`); limits: mink's hard
-   :class:`mink.ConfigurationLimit` and the exact :class:`retarget.CouplingLimit`.
-   Stops after ``max_iterations`` or when the largest step is below ``step_tol_rad``.
-4. The wrist pose is mapped back to the object frame.
+   (:class:`mink.PostureTask`); limits: mink's hard :class:`mink.ConfigurationLimit`
+   and the exact :class:`retarget.CouplingLimit`. Stops after ``max_iterations`` or when
+   the largest step is below ``step_tol_rad``.
+4. With an object, the contact stage: the MANO parts within ``contact_threshold_m`` of
+   it are found from the keypoints (:mod:`retarget.contact_map`); up to
+   ``contact_iterations`` more iterations add the contact task
+   (:class:`retarget.tasks.ContactTask`: the Shadow links standing for those parts end at
+   ``contact_target_m`` from the surface) and the penetration loss
+   (:class:`retarget.tasks.PenetrationTask`: contact links may reach
+   ``contact_allowance_m`` into the object, the others keep ``penetration_clearance_m``
+   clear of it), while the keypoint tasks keep the rest of the grasp.
+5. The wrist pose is mapped back to the object frame.
 
 Unreachable targets never raise: the fit reports its residuals and the flag.
 """
@@ -33,13 +40,20 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from semgrasp_env.retarget.config import RetargetConfig
+from semgrasp_env.retarget.contact_map import CONTACT_PARTS, mano_contacts
 from semgrasp_env.retarget.coupling import coupling_from_model
 from semgrasp_env.retarget.coupling_limit import CouplingLimit
 from semgrasp_env.retarget.errors import RetargetInputError
 from semgrasp_env.retarget.fit import ShadowFit
 from semgrasp_env.retarget.geometry import SignedDistance, transformed
 from semgrasp_env.retarget.keypoint_map import keypoint_weights, targets_from_keypoints
-from semgrasp_env.retarget.tasks import CouplingTask, JointLimitTask, KeypointTask, PenetrationTask
+from semgrasp_env.retarget.tasks import (
+    ContactTask,
+    CouplingTask,
+    JointLimitTask,
+    KeypointTask,
+    PenetrationTask,
+)
 
 from semgrasp_env.mano.constants import TIP_KEYPOINTS
 from semgrasp_env.shadow.constants import NQ, PALM_FRAME_SITE, WRIST_BODY
@@ -97,7 +111,10 @@ class Retargeter:
         config: The configuration (never modified).
         model: The Shadow hand model (:func:`semgrasp_env.shadow.hand_model`).
         configuration: The mink configuration the iterations run on.
-        tasks: The mink tasks without the penetration task.
+        tasks: The mink tasks of the keypoint fit.
+        velocity_task: Sequences: the change from the previous frame's configuration.
+        penetration_task: The contact stage's penetration loss (its probes).
+        contact_task: The contact stage's contact task (one row per contact part).
         limits: The mink limits.
         neutral: The starting configuration in the solve frame (wrist at 0,
             finger joints at mid-range, J0 on its coupling line); also the posture target.
@@ -138,6 +155,10 @@ class Retargeter:
         self.posture_task = mink.PostureTask(self.model, cost=posture_cost)
         self.neutral = self._neutral()
         self.posture_task.set_target(self.neutral)
+        # Sequences: the joint change from the previous frame (wrist translation in m).
+        self.velocity_task = mink.PostureTask(
+            self.model, cost=np.full(self.model.nv, config.velocity_weight)
+        )
         self.tasks: list[mink.Task] = [self.keypoint_task, self.palm_task, self.posture_task]
         if config.limit_weight > 0:
             self.tasks.append(
@@ -151,6 +172,14 @@ class Retargeter:
         self.penetration_task = PenetrationTask(
             self.model, config.penetration_weight, config.penetration_clearance_m
         )
+        part_bodies = [[self.model.body(b).id for b in p.shadow_bodies] for p in CONTACT_PARTS]
+        self.contact_task = ContactTask(
+            self.penetration_task, part_bodies, config.contact_weight, config.contact_target_m
+        )
+        # Contact part of each probe sphere (-1: none, e.g. the wrist).
+        self._part_of_probe = np.full(self.penetration_task.k, -1)
+        for part, idx in enumerate(self.contact_task.parts):
+            self._part_of_probe[idx] = part
         # The palm-frame site's pose in the wrist frame (rigid), for the initialisation.
         self.configuration.update(self.neutral)
         sid = self.model.site(PALM_FRAME_SITE).id
@@ -225,39 +254,51 @@ class Retargeter:
             RetargetInputError: For malformed keypoints.
         """
         kp = check_keypoints(keypoints, batched=False)
+        return self._fit(kp, sdf, None, grasp_id, object_name)
+
+    def _fit(
+        self,
+        kp: NDArray[np.float64],
+        sdf: SignedDistance | None,
+        previous: NDArray[np.float64] | None,
+        grasp_id: str | None,
+        object_name: str | None,
+    ) -> ShadowFit:
+        """Fit validated keypoints; ``previous`` (object-frame qpos) warm-starts the solve
+        and anchors the velocity task (sequences)."""
         cfg = self.config
         targets = targets_from_keypoints(kp, cfg)
         r_w, p_w = self.initial_wrist(kp)
         self.set_targets((targets - p_w) @ r_w)
-        tasks = self.tasks
-        if sdf is not None:
-            self.penetration_task.set_sdf(transformed(sdf, r_w, p_w))
-            tasks = [*tasks, self.penetration_task]
         configuration = self.configuration
-        configuration.update(self.neutral)
-        iterations, failed = 0, False
-        for _ in range(cfg.max_iterations):
-            try:
-                v = mink.solve_ik(
-                    configuration,
-                    tasks,
-                    1.0,
-                    cfg.solver,
-                    damping=cfg.damping,
-                    limits=self.limits,
-                )
-            except mink.NoSolutionFound:
-                failed = True
-                break
-            configuration.integrate_inplace(v, 1.0)
-            iterations += 1
-            if np.max(np.abs(v)) < cfg.step_tol_rad:
-                break
+        tasks = self.tasks
+        if previous is None:
+            configuration.update(self.neutral)
+        else:
+            start = previous.copy()
+            r_prev, p_prev = wrist_pose(previous)
+            start[0:6] = wrist_qpos(r_w.T @ r_prev, r_w.T @ (p_prev - p_w))
+            configuration.update(start)
+            if cfg.velocity_weight > 0:
+                self.velocity_task.set_target(start)
+                tasks = [*tasks, self.velocity_task]
+        iterations, failed = self._iterate(tasks, cfg.max_iterations)
+        contacts = gaps = None
+        penetration = 0.0
+        if sdf is not None:
+            contacts = mano_contacts(kp, sdf, cfg.contact_threshold_m)
+            self._set_object(transformed(sdf, r_w, p_w), contacts)
+            if cfg.contact_iterations and not failed:
+                stage = [*tasks, self.penetration_task, self.contact_task]
+                more, failed = self._iterate(stage, cfg.contact_iterations)
+                iterations += more
+            gaps = self.contact_task.part_gaps(configuration)
+            penetration = self.penetration_task.depth(configuration)
+            self.penetration_task.set_sdf(None)
         q_local = configuration.q
         residuals = np.linalg.norm(
             self.keypoint_task.site_positions(configuration) - self.keypoint_task.targets, axis=1
         )
-        penetration = self.penetration_task.depth(configuration) if sdf is not None else 0.0
         r_l, p_l = wrist_pose(q_local)
         qpos = q_local.copy()
         qpos[0:6] = wrist_qpos(r_w @ r_l, r_w @ p_l + p_w)
@@ -273,7 +314,40 @@ class Retargeter:
             id=grasp_id,
             object=object_name,
             keypoints=kp,
+            contacts=contacts,
+            contact_gaps=gaps,
         )
+
+    def _set_object(self, sdf: SignedDistance, contacts: NDArray[np.bool_]) -> None:
+        """Arm the contact stage: the object (solve frame) and its contact parts."""
+        cfg = self.config
+        self.penetration_task.set_sdf(sdf)
+        on = (self._part_of_probe >= 0) & contacts[np.maximum(self._part_of_probe, 0)]
+        self.penetration_task.set_allowance(
+            np.where(on, cfg.contact_allowance_m, -cfg.penetration_clearance_m)
+        )
+        self.contact_task.set_active(contacts)
+
+    def _iterate(self, tasks: list[mink.Task], budget: int) -> tuple[int, bool]:
+        """Run up to ``budget`` IK iterations; return (iterations, whether the QP failed)."""
+        cfg = self.config
+        configuration = self.configuration
+        for i in range(budget):
+            try:
+                v = mink.solve_ik(
+                    configuration,
+                    tasks,
+                    1.0,
+                    cfg.solver,
+                    damping=cfg.damping,
+                    limits=self.limits,
+                )
+            except mink.NoSolutionFound:
+                return i, True
+            configuration.integrate_inplace(v, 1.0)
+            if np.max(np.abs(v)) < cfg.step_tol_rad:
+                return i + 1, False
+        return budget, False
 
     def fit_many(
         self,
@@ -311,3 +385,39 @@ class Retargeter:
 
             rows = tqdm(rows, desc="retarget", unit="grasp")
         return [self.fit(kp[i], per[i], grasp_id=ids[i], object_name=objects[i]) for i in rows]
+
+    def fit_sequence(
+        self,
+        keypoints: ArrayLike,
+        sdf: SignedDistance | None = None,
+        *,
+        progress: bool = False,
+    ) -> list[ShadowFit]:
+        """Fit the frames of a motion (T, 21, 3) in order, each from the last.
+
+        Frame 0 is fitted as :meth:`fit` does. Every later frame starts from the previous
+        frame's configuration (its wrist pose moved into the new frame's solve frame) and
+        adds a velocity task: the change of every joint from the previous frame, weighted
+        by ``RetargetConfig.velocity_weight`` (per radian; per metre for the wrist
+        translation). That keeps the fit on one branch of the hand's many near-equal
+        solutions (the thumb has several) instead of jumping between them.
+
+        Args:
+            keypoints: (T, 21, 3) MANO keypoints per frame, metres (any fixed frame).
+            sdf: Optional object (the same frame) for the contact stage of every frame.
+            progress: Show a progress bar (tqdm) on stderr.
+
+        Returns:
+            One :class:`ShadowFit` per frame, ``id`` the frame index.
+        """
+        kp = check_keypoints(keypoints, batched=True)
+        rows = range(kp.shape[0])
+        if progress:
+            from tqdm import tqdm
+
+            rows = tqdm(rows, desc="retarget", unit="frame")
+        fits: list[ShadowFit] = []
+        for t in rows:
+            previous = fits[-1].qpos if fits else None
+            fits.append(self._fit(kp[t], sdf, previous, str(t), None))
+        return fits

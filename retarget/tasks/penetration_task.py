@@ -7,21 +7,27 @@ import math
 import mink
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
-from semgrasp_env.retarget.errors import RetargetConfigError
+from numpy.typing import ArrayLike, NDArray
+from semgrasp_env.retarget.errors import RetargetConfigError, RetargetInputError
 from semgrasp_env.retarget.geometry import SignedDistance
 
 __all__ = ["PenetrationTask", "probe_spheres"]
 
 # Geoms smaller than this (m) are markers, not collision shapes.
 _MIN_SIZE = 0.002
+# Probe spacing along a capsule's axis and over a box's mid-plane, in units of the
+# probe radius: the union of the spheres then lies within 3 % (capsules) and 13 %
+# (boxes) of the radius of the shape's surface.
+_CAPSULE_SPACING = 0.5
+_BOX_SPACING = 1.0
 
 
 def probe_spheres(model: mujoco.MjModel) -> tuple[NDArray, NDArray, NDArray]:
     """Cover the hand's collision capsules and boxes with spheres.
 
-    A capsule gives three spheres of its radius (both ends and the middle of its axis); a
-    box gives a grid of spheres of its smallest half-size over its mid-plane.
+    A capsule gets spheres of its radius along its axis, at most half a radius apart (so
+    their union is within 3 % of the radius of the capsule's surface); a box gets a grid
+    of spheres of its smallest half-size over its mid-plane, at most one radius apart.
 
     Returns:
         ``(geom_ids (P,), local_points (P, 3), radii (P,))``: points in their geom's frame.
@@ -33,7 +39,8 @@ def probe_spheres(model: mujoco.MjModel) -> tuple[NDArray, NDArray, NDArray]:
         size = model.geom_size[g]
         gtype = model.geom_type[g]
         if gtype == mujoco.mjtGeom.mjGEOM_CAPSULE and size[0] >= _MIN_SIZE:
-            for z in (-size[1], 0.0, size[1]):
+            n = max(2, math.ceil(2 * size[1] / (_CAPSULE_SPACING * size[0])) + 1)
+            for z in np.linspace(-size[1], size[1], n):
                 ids.append(g)
                 pts.append((0.0, 0.0, z))
                 radii.append(size[0])
@@ -44,7 +51,7 @@ def probe_spheres(model: mujoco.MjModel) -> tuple[NDArray, NDArray, NDArray]:
             grids = []
             for a in axes:
                 half = size[a] - r
-                n = max(1, math.ceil(2 * half / (1.5 * r)) + 1)
+                n = max(1, math.ceil(2 * half / (_BOX_SPACING * r)) + 1)
                 grids.append(np.linspace(-half, half, n) if half > 0 else np.zeros(1))
             for u in grids[0]:
                 for v in grids[1]:
@@ -59,9 +66,13 @@ def probe_spheres(model: mujoco.MjModel) -> tuple[NDArray, NDArray, NDArray]:
 class PenetrationTask(mink.Task):
     """Push probe spheres on the hand out of an object given by a signed distance.
 
-    Per probe sphere of radius r at p: error ``max(0, r + clearance - sdf(p))`` (its
-    depth into the object, metres); Jacobian ``-n^T J_p`` on the penetrating rows, with
-    n the object's outward normal there. Without an object set, the task is inert.
+    Per probe sphere of radius r at p: error ``max(0, r - allowance - sdf(p))`` (how far
+    it reaches deeper than allowed into the object, metres); Jacobian ``-n^T J_p`` on the
+    penetrating rows, with n the object's outward normal there. The allowance is
+    ``-clearance`` (keep that far out) unless :meth:`set_allowance` gives one per probe
+    (the contact stage lets contact links press in a little). Without an object set, the
+    task is inert. The probes' distances are computed once per configuration and shared
+    with a :class:`~retarget.tasks.ContactTask` built on this task.
     """
 
     def __init__(self, model: mujoco.MjModel, weight: float, clearance: float = 0.0) -> None:
@@ -80,15 +91,30 @@ class PenetrationTask(mink.Task):
             raise RetargetConfigError("the hand model has no collision capsules or boxes")
         super().__init__(cost=np.full(self.k, float(weight)), gain=1.0)
         self.clearance = float(clearance)
+        self.allowance = np.full(self.k, -self.clearance)
         self.sdf: SignedDistance | None = None
         self._model = model
-        self._bodies = model.geom_bodyid[self.geom_ids]
+        self.nv = model.nv
+        self.probe_bodies = model.geom_bodyid[self.geom_ids]
         self._jac = np.zeros((self.k, model.nv))
         self._jacp = np.zeros((3, model.nv))
+        self._cache: tuple[bytes, tuple] | None = None
 
     def set_sdf(self, sdf: SignedDistance | None) -> None:
         """Set the object's signed distance, in the frame the configuration lives in."""
         self.sdf = sdf
+        self._cache = None
+
+    def set_allowance(self, allowance: ArrayLike | None) -> None:
+        """Set how deep each probe may reach into the object (P,), metres; None: the
+        clearance for all."""
+        if allowance is None:
+            self.allowance = np.full(self.k, -self.clearance)
+            return
+        a = np.asarray(allowance, dtype=float)
+        if a.shape != (self.k,) or not np.isfinite(a).all():
+            raise RetargetInputError(f"allowance must be finite with shape ({self.k},)")
+        self.allowance = a.copy()
 
     def probe_positions(self, configuration: mink.Configuration) -> NDArray[np.float64]:
         """World positions of the probe centres (P, 3)."""
@@ -96,34 +122,45 @@ class PenetrationTask(mink.Task):
         rot = d.geom_xmat[self.geom_ids].reshape(-1, 3, 3)
         return d.geom_xpos[self.geom_ids] + np.einsum("pij,pj->pi", rot, self.local_points)
 
-    def _depth_normal(self, configuration: mink.Configuration):
-        pos = self.probe_positions(configuration)
-        if self.sdf is None:
-            return pos, np.zeros(self.k), np.zeros((self.k, 3))
-        dist, normal = self.sdf(pos)
-        return pos, np.maximum(self.radii + self.clearance - dist, 0.0), normal
+    def surface_distances(self, configuration: mink.Configuration):
+        """``(centres (P, 3), sphere-surface distances sdf - r (P,), normals (P, 3))`` at
+        this configuration (cached until it changes); requires an object."""
+        key = configuration.q.tobytes()
+        if self._cache is None or self._cache[0] != key:
+            pos = self.probe_positions(configuration)
+            dist, normal = self.sdf(pos)
+            self._cache = (key, (pos, np.asarray(dist) - self.radii, np.asarray(normal)))
+        return self._cache[1]
+
+    def probe_jacobian(self, configuration: mink.Configuration, i: int, pos, normal):
+        """``n^T J_p`` of probe ``i``: how its signed distance changes with the joints."""
+        body = int(self.probe_bodies[i])
+        mujoco.mj_jac(self._model, configuration.data, self._jacp, None, pos, body)
+        return normal @ self._jacp
 
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
-        """Penetration depth per probe (P,), metres."""
-        return self._depth_normal(configuration)[1]
+        """Penetration beyond the allowance per probe (P,), metres."""
+        if self.sdf is None:
+            return np.zeros(self.k)
+        _, gap, _ = self.surface_distances(configuration)
+        return np.maximum(-self.allowance - gap, 0.0)
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
         """``-n^T J_p`` on penetrating probes, 0 elsewhere (P, nv)."""
-        pos, depth, normal = self._depth_normal(configuration)
         self._jac[:] = 0.0
-        for i in np.flatnonzero(depth > 0):
-            mujoco.mj_jac(
-                self._model, configuration.data, self._jacp, None, pos[i], int(self._bodies[i])
-            )
-            self._jac[i] = -normal[i] @ self._jacp
+        if self.sdf is None:
+            return self._jac
+        pos, gap, normal = self.surface_distances(configuration)
+        for i in np.flatnonzero(-self.allowance - gap > 0):
+            self._jac[i] = -self.probe_jacobian(configuration, i, pos[i], normal[i])
         return self._jac
 
     def depth(self, configuration: mink.Configuration) -> float:
         """Deepest penetration (without clearance) of any probe, metres (0 if none)."""
         if self.sdf is None:
             return 0.0
-        dist, _ = self.sdf(self.probe_positions(configuration))
-        return max(0.0, float(np.max(self.radii - dist)))
+        _, gap, _ = self.surface_distances(configuration)
+        return max(0.0, float(-gap.min()))
 
     def depth_of(self, qpos: NDArray[np.float64], sdf: SignedDistance) -> float:
         """Deepest penetration of the hand at ``qpos`` into ``sdf`` (same frame), metres."""
