@@ -238,7 +238,7 @@ def test_building_the_hand_does_not_import_gymnasium_robotics():
 @pytest.mark.parametrize("with_object", [False, True])
 def test_the_lift_retargets_with_the_object_only_when_asked(monkeypatch, with_object):
     """fit_with_object=False (default) fits the keypoints alone, as the retarget CLI does;
-    True passes the object's hulls to the fit's penetration loss."""
+    True passes the object's hulls (by object name) to the fit's contact stage."""
     import gymnasium as gym
 
     from semgrasp_env import retarget
@@ -256,6 +256,8 @@ def test_the_lift_retargets_with_the_object_only_when_asked(monkeypatch, with_ob
     env.close()
     assert len(seen) == 1
     if with_object:
-        assert seen[0] and all(np.asarray(h).shape[1] == 3 for h in seen[0])
+        ((name, hulls),) = seen[0].items()
+        assert name == env.unwrapped.grasps[0].object
+        assert hulls and all(np.asarray(h).shape[1] == 3 for h in hulls)
     else:
         assert seen[0] is None

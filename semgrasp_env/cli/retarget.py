@@ -1,7 +1,10 @@
 """``semgrasp-env retarget GRASPS --out FILE``: fit the Shadow hand to MANO grasps.
 
 Reads a grasp file (``.npz``/``.json``/``.jsonl``) or a bundled set by name, retargets
-every valid grasp with :func:`semgrasp_env.retarget.to_shadow` and writes the fits to
+every valid grasp as the Shadow lift environment does
+(:func:`semgrasp_env.envs.hands.retarget_grasps`: from the keypoints alone, or with
+``--object`` the contact stage on each grasp's object, as ``fit_with_object=True``) and
+writes the fits to
 ``FILE`` (``.npz``; format in :mod:`semgrasp_env.retarget.fits_io`, read back with
 :func:`semgrasp_env.retarget.load_fits`). Invalid entries are listed with their reasons and
 left out, as ``score`` does. Prints a summary: fingertip residuals, unreachable grasps,
@@ -40,8 +43,11 @@ def register(subparsers) -> None:
             "Retarget each grasp of GRASPS to the Shadow hand by fitting its keypoint sites "
             "to the MANO keypoints (mink IK with joint-limit and coupling losses), and write "
             "the Shadow qpos, residuals and flags to FILE (.npz, read by retarget.load_fits "
-            "and the Shadow lift environment). Entries of GRASPS that fail validation are "
-            "listed with their reasons and left out; the others are retargeted."
+            "and the Shadow lift environment). The fit is the Shadow lift environment's: "
+            "from the keypoints alone by default, or with --object a contact stage on each "
+            "grasp's object (as ShadowLiftEnv(fit_with_object=True)). Entries of GRASPS "
+            "that fail validation are listed with their reasons and left out; the others "
+            "are retargeted."
         ),
         epilog=exit_codes_epilog(EXIT_CODES),
         formatter_class=HelpFormatter,
@@ -54,6 +60,13 @@ def register(subparsers) -> None:
         default=None,
         metavar="N",
         help="mink iterations per grasp (default: RetargetConfig's, 8)",
+    )
+    parser.add_argument(
+        "--object",
+        action="store_true",
+        help="add the contact stage: the Shadow links standing for the MANO parts within 3 mm "
+        "of the object end on its convex hulls (0.5 mm in), the others clear of it "
+        "(needs the grasps' objects registered or bundled)",
     )
     add_no_progress(parser)
     parser.set_defaults(run=handler(run, parser))
@@ -73,10 +86,15 @@ def run(args: argparse.Namespace) -> int:
         raise retarget.FitsFileError(f"--out {out}: the fits file must end in .npz")
     loaded = load_valid_grasps(args.grasps)
     grasps = loaded.grasps
-    overrides = {} if args.max_iterations is None else {"max_iterations": args.max_iterations}
-    config = retarget.RetargetConfig(**overrides)
+    from semgrasp_env.envs.hands import retarget_grasps
+
+    config = retarget.RetargetConfig()
+    if args.max_iterations is not None:
+        config = retarget.RetargetConfig(max_iterations=args.max_iterations)
     start = time.perf_counter()
-    fits = retarget.to_shadow(grasps, config=config, progress=not args.no_progress)
+    fits = retarget_grasps(
+        grasps, with_object=args.object, config=config, progress=not args.no_progress
+    )
     seconds = time.perf_counter() - start
     retarget.save_fits(out, fits, config=config)
     n = len(fits)
@@ -97,6 +115,15 @@ def run(args: argparse.Namespace) -> int:
             f"unreachable (a fingertip off by > {1000 * config.unreachable_tip_m:.0f} mm): "
             f"{len(unreachable)}" + (f" ({shown})" if unreachable else "")
         )
+        if args.object:
+            gaps = np.concatenate([f.contact_gaps[f.contacts] for f in fits]) * 1000
+            pen = np.array([f.penetration for f in fits]) * 1000
+            if gaps.size:
+                print(
+                    f"contact stage: {gaps.size} MANO contacts, their Shadow links within 1 mm "
+                    f"of the surface for {100 * np.mean(np.abs(gaps) <= 1.0):.1f} %; "
+                    f"penetration median {np.median(pen):.1f} mm, max {pen.max():.1f} mm"
+                )
         print(f"{1000 * seconds / n:.2f} ms per grasp")
     report_rejected(loaded.rejected, n + len(loaded.rejected))
     return EXIT_PARTIAL if loaded.rejected else 0

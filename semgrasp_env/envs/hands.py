@@ -26,7 +26,46 @@ from semgrasp_env.mano.pose import qpos as mano_qpos
 from semgrasp_env.objects import ObjectAsset
 from semgrasp_env.shadow import constants as shadow_c
 
-__all__ = ["HandReference", "LiftHand", "ManoLiftHand", "ShadowLiftHand"]
+__all__ = ["HandReference", "LiftHand", "ManoLiftHand", "ShadowLiftHand", "retarget_grasps"]
+
+
+def retarget_grasps(
+    grasps,
+    *,
+    with_object: bool,
+    config=None,
+    assets: Mapping[str, ObjectAsset] | None = None,
+    progress: bool = False,
+):
+    """Retarget grasps to the Shadow hand as the Shadow lift environment does.
+
+    The one code path of ``ShadowLiftEnv`` and ``semgrasp-env retarget``:
+    :func:`retarget.to_shadow` (the default configuration), from the keypoints alone or,
+    ``with_object``, with the contact stage on each grasp's object's convex hulls (the
+    shapes the simulator collides with).
+
+    Args:
+        grasps: Reference grasps (``keypoints()``, ``id``, ``object``).
+        with_object: Run the contact stage on the objects' hulls.
+        config: A :class:`retarget.RetargetConfig` (default: the defaults, as the env uses).
+        assets: Loaded objects by name (others are loaded with
+            :func:`semgrasp_env.objects.load_object`).
+        progress: Show a progress bar (tqdm) on stderr.
+
+    Returns:
+        One :class:`retarget.ShadowFit` per grasp, in order.
+    """
+    from semgrasp_env import objects, retarget
+
+    geometry = None
+    if with_object:
+        assets = dict(assets or {})
+        geometry = {}
+        for g in grasps:
+            if g.object not in geometry:
+                asset = assets.get(g.object) or objects.load_object(g.object)
+                geometry[g.object] = [np.asarray(h.vertices) for h in asset.hulls]
+    return retarget.to_shadow(list(grasps), config=config, object=geometry, progress=progress)
 
 
 class HandReference(NamedTuple):
@@ -162,14 +201,16 @@ class ManoLiftHand(LiftHand):
 class ShadowLiftHand(LiftHand):
     """The Shadow hand of :mod:`semgrasp_env.shadow`, set from MANO grasps by the retargeter.
 
-    Each grasp is retargeted once (:func:`retarget.to_shadow`) and cached by the
-    environment, unless precomputed ``fits`` (:func:`retarget.load_fits`) give the grasp's
-    id. By default the fit uses the grasp's keypoints alone, exactly as
-    ``semgrasp-env retarget`` does: with the object's hulls in the fit (its penetration
-    loss, ``fit_with_object=True``) the digits are pushed off the grasp, and the scripted
-    lift held fewer of D-Grasp's 376 DexYCB labels (52.9 % against 60.1 %, measured ad hoc
-    under an earlier ``-v1`` setting; ``benchmarks/dexycb.py`` has today's); the close's
-    press (:mod:`semgrasp_env.envs.grasp_close`) brings them onto the surface instead.
+    Each grasp is retargeted once (:func:`retarget_grasps`, the code path of
+    ``semgrasp-env retarget``) and cached by the environment, unless precomputed ``fits``
+    (:func:`retarget.load_fits`) give the grasp's id. By default the fit uses the grasp's
+    keypoints alone, as ``semgrasp-env retarget`` does without ``--object``. With
+    ``fit_with_object=True`` (``--object``) the retargeter's contact stage puts the links
+    standing for MANO's contacts on the object's hulls and keeps the others off: the
+    scripted lift then holds fewer of D-Grasp's 376 DexYCB labels (50.0 % against 54.8 %;
+    ``benchmarks/retargeting.py --dexycb``): the labels' fingers reach into the object,
+    and those targets are what squeezes it; on the surface only the close's press
+    (:mod:`semgrasp_env.envs.grasp_close`) does.
 
     The lift scenes stiffen the model's finger position servos (gymnasium-robotics tunes
     them for in-hand reorientation: kp 1 N m/rad) and give its collision geoms the
@@ -189,8 +230,8 @@ class ShadowLiftHand(LiftHand):
             only; 4 adds torsional friction); None keeps the model's (3 and 4 mixed).
         torsional_friction: Torsional friction of the hand's collision geoms (m); None keeps
             the model's (0.005).
-        fit_with_object: Retarget with the object's hulls (the penetration loss) instead
-            of the keypoints alone.
+        fit_with_object: Retarget with the contact stage on the object's hulls instead of
+            from the keypoints alone.
     """
 
     name = "shadow"
@@ -283,13 +324,13 @@ class ShadowLiftHand(LiftHand):
     def reference(
         self, grasp: ReferenceGrasp, R: NDArray, t: NDArray, asset: ObjectAsset
     ) -> HandReference:
-        from semgrasp_env import retarget
         from semgrasp_env.shadow import qpos_in_world
 
         fit = self.fits.get(grasp.id)
         if fit is None:
-            hulls = [np.asarray(h.vertices) for h in asset.hulls] if self.fit_with_object else None
-            (fit,) = retarget.to_shadow([grasp], object=hulls)
+            (fit,) = retarget_grasps(
+                [grasp], with_object=self.fit_with_object, assets={grasp.object: asset}
+            )
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, np.asarray(R, dtype=float).ravel())
         return HandReference(qpos_in_world(fit.qpos, t, quat), float(np.max(fit.residuals)))

@@ -15,9 +15,11 @@ class ShadowLiftEnv(LiftEnv):
     """Lift a reference grasp with the Shadow hand on a floating wrist (24 actuators).
 
     Each MANO grasp is retargeted to the Shadow hand by keypoint fitting
-    (:func:`retarget.to_shadow`: joint-limit loss, coupling; from the keypoints alone, as
-    ``semgrasp-env retarget`` fits, unless ``fit_with_object``) once per grasp and cached;
-    or pass the fits written by ``semgrasp-env retarget GRASPS --out FITS`` as ``fits``.
+    (:func:`~semgrasp_env.envs.hands.retarget_grasps`: joint-limit loss, coupling; from the
+    keypoints alone, as ``semgrasp-env retarget`` fits, or with the contact stage on the
+    object when ``fit_with_object``, as ``semgrasp-env retarget --object`` fits) once per
+    grasp and cached; or pass the fits written by ``semgrasp-env retarget GRASPS --out
+    FITS`` as ``fits``.
 
     Args:
         grasps: As for :class:`~semgrasp_env.envs.lift_env.LiftEnv`.
@@ -25,8 +27,8 @@ class ShadowLiftEnv(LiftEnv):
             grasps without a fit are retargeted on the fly.
         finger_kp: Position gain of the finger actuators (N m/rad); None keeps the Shadow
             model's 1 (see :class:`~semgrasp_env.envs.hands.ShadowLiftHand`).
-        fit_with_object: Retarget with the object's hulls as well (a penetration loss; the
-            ``-v0`` behaviour).
+        fit_with_object: Retarget with the contact stage on the object's hulls (links
+            standing for MANO's contacts on the surface, the others off it).
         condim: Contact dimensionality of the hand's collision geoms; None keeps the model's.
         torsional_friction: Torsional friction of the hand's collision geoms (m); None keeps
             the model's.
