@@ -23,16 +23,40 @@ loss, no coupling task, no coupling limit. A third row switches off only the lim
 and the coupling in the retargeter itself, to separate their effect from the task
 implementation.
 
+4. DexYCB (``--dexycb``; D-Grasp's training labels from ``../shared/data/dgrasp-dexycb/``,
+   imported with ``semgrasp_env.importers.import_dgrasp``): the fits the Shadow lift makes
+   (``semgrasp_env.envs.hands.retarget_grasps``) without and with the contact stage, measured
+   against the objects' hulls: how many MANO contacts (parts within 3 mm) end with their
+   Shadow links within 1 mm of the surface, penetration, fingertip error where the digit's
+   distal part is not in contact, ms per grasp. ``--lift`` adds the scripted Shadow lift of
+   both fits (0.3 kg) on the labels and on the bundled default set.
+5. Sequences (``--sequence RECORDING``: dex-retargeting's ``example/profiling/
+   human_joint_right.pkl``, 621 frames of a right hand): ``retarget.to_shadow_sequence``
+   beside independent fits and beside dex-retargeting 0.5.0 run in its own venv
+   (``--peer-python``; ``python3 -m venv /work/peer-dex && /work/peer-dex/bin/pip install
+   torch==2.13.0 dex_retargeting==0.5.0 six trimesh``; its Shadow URDF from the dex-urdf
+   repository, ``--peer-urdf-dir`` holding ``shadow_hand/shadow_hand_right.urdf``): mean
+   change of the 22 finger joints per frame, frames with a jump over 0.2 rad, fingertip
+   error median (ours: pad sites to their targets; the peer's: its tip links to the MANO
+   tips it is given), ms per frame. Targets: <= 0.016 rad, <= 2 mm, <= 5 ms.
+
     .venv/bin/python benchmarks/retargeting.py            # N = 500 per set
     .venv/bin/python benchmarks/retargeting.py --n 100    # quicker
+    .venv/bin/python benchmarks/retargeting.py --n 0 --dexycb --lift
+    .venv/bin/python benchmarks/retargeting.py --n 0 --sequence human_joint_right.pkl \
+        --peer-urdf-dir dex-urdf/robots/hands
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
+import subprocess
+import tempfile
 import time
+from pathlib import Path
 
 import mink
 import numpy as np
@@ -67,6 +91,155 @@ class PlainMinkIK(Retargeter):
             frame.set_target(mink.SE3.from_translation(t))
 
 
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "dgrasp-dexycb"
+
+# dex-retargeting on the recording, run by the peer's venv: argv = URDF dir, recording.
+PEER_SEQUENCE = r"""
+import json, sys, time
+import numpy as np
+from dex_retargeting.retargeting_config import RetargetingConfig
+RetargetingConfig.set_default_urdf_dir(sys.argv[1])
+kp = np.asarray(np.load(sys.argv[2], allow_pickle=True))
+tips = ["thtip", "fftip", "mftip", "rftip", "lftip"]
+links = tips + ["thmiddle", "ffmiddle", "mfmiddle", "rfmiddle", "lfmiddle"]
+human = [4, 8, 12, 16, 20, 2, 6, 10, 14, 18]
+urdf = "shadow_hand/shadow_hand_right.urdf"
+modes = {
+    "position (offline)": dict(type="position", urdf_path=urdf, target_link_names=links,
+        target_link_human_indices=human, add_dummy_free_joint=True, low_pass_alpha=1),
+    "vector (teleop, low-pass 0.2)": dict(type="vector", urdf_path=urdf,
+        target_origin_link_names=["palm"] * 10, target_task_link_names=links,
+        scaling_factor=1.2, target_link_human_indices=[[0] * 10, human], low_pass_alpha=0.2),
+}
+out = {}
+for name, cfg in modes.items():
+    r = RetargetingConfig.from_dict(cfg).build()
+    idx = r.optimizer.target_link_human_indices
+    robot = r.optimizer.robot
+    finger = [i for i, n in enumerate(robot.dof_joint_names)
+              if not n.startswith("dummy") and "WR" not in n]
+    tip_ids = [robot.get_link_index(t) for t in tips]
+    qs, errs, seconds = [], [], 0.0
+    for k in kp:
+        ref = k[idx] if cfg["type"] == "position" else k[idx[1]] - k[idx[0]]
+        t0 = time.perf_counter()
+        q = r.retarget(ref)
+        seconds += time.perf_counter() - t0
+        qs.append(q[finger])
+        if cfg["type"] == "position":
+            robot.compute_forward_kinematics(q)
+            pos = np.array([robot.get_link_pose(i)[:3, 3] for i in tip_ids])
+            errs.append(np.linalg.norm(pos - k[[4, 8, 12, 16, 20]], axis=1))
+    dq = np.abs(np.diff(np.array(qs), axis=0))
+    out[name] = dict(change=float(dq.mean()), jumps=float(np.mean(dq.max(1) > 0.2)),
+                     tip=float(np.median(errs)) if errs else None,
+                     ms=1000 * seconds / len(kp), joints=len(finger))
+print(json.dumps(out))
+"""
+
+
+def _contact_figures(fits) -> dict:
+    gaps = np.concatenate([f.contact_gaps[f.contacts] for f in fits])
+    pen = np.array([f.penetration for f in fits])
+    distal = [3, 6, 9, 12, 15]  # contact parts of the five distal phalanges
+    free_tips = [
+        f.tip_residuals[i] for f in fits for i, p in enumerate(distal) if not f.contacts[p]
+    ]
+    return {
+        "contacts": gaps.size,
+        "within": 100 * np.mean(np.abs(gaps) <= 0.001),
+        "deep": 100 * np.mean(gaps < -0.001),
+        "pen50": 1000 * np.median(pen),
+        "pen95": 1000 * np.percentile(pen, 95),
+        "tip": 1000 * np.median([f.tip_residuals for f in fits]),
+        "free_tip": 1000 * np.median(free_tips),
+    }
+
+
+def dexycb_section(labels: Path, meshes: Path, lift: bool, workers: int | None) -> None:
+    from semgrasp_env import score_grasps
+    from semgrasp_env.envs.hands import retarget_grasps
+    from semgrasp_env.importers import import_dgrasp
+
+    out = Path(tempfile.mkdtemp(prefix="retarget-bench-"))
+    grasps = import_dgrasp(labels, meshes, out / "labels.npz", overwrite=True).grasps
+    print(f"4. DexYCB: {len(grasps)} labels of {labels.name}; fits measured on the objects' hulls")
+    retarget_grasps(grasps[:2], with_object=True)  # loads the hulls once
+    measured_only = RetargetConfig(contact_iterations=0)  # the keypoint fit, measured
+    print(f"   {'':22} {'contacts':>8} {'<=1mm':>6} {'>1mm in':>7} {'pen p50':>7} {'pen p95':>7} "
+          f"{'tip med':>7} {'free tip':>8} {'ms':>6}")  # fmt: skip
+    for name, config in (("keypoints only", measured_only), ("contact stage", None)):
+        t0 = time.perf_counter()
+        fits = retarget_grasps(grasps, with_object=True, config=config)
+        ms = 1000 * (time.perf_counter() - t0) / len(grasps)
+        f = _contact_figures(fits)
+        print(f"   {name:22} {f['contacts']:8d} {f['within']:5.1f}% {f['deep']:6.1f}% "
+              f"{f['pen50']:7.2f} {f['pen95']:7.2f} {f['tip']:7.2f} {f['free_tip']:8.2f} "
+              f"{ms:6.2f}")  # fmt: skip
+    print(
+        "   <=1mm: MANO contacts whose Shadow links end within 1 mm of the surface (all "
+        "contacts, reachable or not); >1mm in: deeper than 1 mm; pen: deepest probe, mm; "
+        "free tip: fingertips whose distal phalanx is not in contact, mm"
+    )
+    print(
+        "   targets: <=1mm >= 90 % of reachable contacts, pen p95 <= 2 mm, free tip <= 5 mm, "
+        "<= 10 ms per grasp"
+    )
+    if not lift:
+        return
+    from semgrasp_env.paths import grasp_file
+
+    print("   scripted Shadow lift, 0.3 kg (success %):")
+    for set_name, batch in (("DexYCB labels", grasps), ("bundled default set", None)):
+        cells = []
+        for with_object in (False, True):
+            folder = out / f"lift-{len(cells)}-{set_name.split()[0]}"
+            summary = score_grasps(
+                batch if batch is not None else grasp_file("default"), folder, hand="shadow",
+                policy="scripted", workers=workers, metrics=False, pictures=0, progress=False,
+                env_kwargs={"object_mass": 0.3, "fit_with_object": with_object},
+            )  # fmt: skip
+            cells.append(f"{100 * summary['success_rate']:.1f}")
+        print(f"     {set_name:22} keypoints only {cells[0]} %, contact stage {cells[1]} %")
+
+
+def sequence_section(recording: Path, peer_python: Path, urdf_dir: Path | None) -> None:
+    kp = np.asarray(np.load(recording, allow_pickle=True), dtype=float)
+    print(f"5. sequence: {recording.name}, {len(kp)} frames; 22 finger joints")
+    config = RetargetConfig()
+    solver = config.build()
+    solver.fit(kp[0])
+    rows = {}
+    for name, fit in (
+        (f"to_shadow_sequence (velocity_weight {config.velocity_weight})",
+         lambda: solver.fit_sequence(kp)),
+        ("independent fits (to_shadow)", lambda: [solver.fit(k) for k in kp]),
+    ):  # fmt: skip
+        t0 = time.perf_counter()
+        fits = fit()
+        ms = 1000 * (time.perf_counter() - t0) / len(kp)
+        dq = np.abs(np.diff([f.qpos[6:] for f in fits], axis=0))
+        tip = float(np.median([f.tip_residuals for f in fits]))
+        rows[name] = dict(change=dq.mean(), jumps=np.mean(dq.max(1) > 0.2), tip=tip, ms=ms)
+    if urdf_dir is not None and peer_python.exists():
+        done = subprocess.run(
+            [str(peer_python), "-c", PEER_SEQUENCE, str(urdf_dir), str(recording)],
+            capture_output=True, text=True, check=False,
+        )  # fmt: skip
+        if done.returncode == 0:
+            peer = json.loads(done.stdout.strip().splitlines()[-1])
+            rows.update({f"dex-retargeting 0.5.0 {k}": v for k, v in peer.items()})
+        else:
+            print(f"   dex-retargeting failed: {done.stderr.strip().splitlines()[-1:]}")
+    else:
+        print("   dex-retargeting: skipped (pass --peer-python and --peer-urdf-dir)")
+    print(f"   {'':48} {'rad/frame':>9} {'jumps':>6} {'tip mm':>7} {'ms':>6}")
+    for name, r in rows.items():
+        tip = "-" if r["tip"] is None else f"{1000 * r['tip']:.2f}"
+        print(f"   {name:48} {r['change']:9.4f} {100 * r['jumps']:5.1f}% {tip:>7} {r['ms']:6.2f}")
+    print("   targets: <= 0.016 rad per frame, fingertip median <= 2 mm, <= 5 ms per frame")
+
+
 def run(solver: Retargeter, keypoints: np.ndarray):
     solver.fit(keypoints[0])  # warm-up (first-call allocations)
     wall, cpu = time.perf_counter(), time.process_time()
@@ -87,7 +260,30 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--n", type=int, default=500, help="grasps per set (default 500)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--dexycb", action="store_true", help="section 4: DexYCB labels")
+    parser.add_argument("--labels", default=str(SHARED / "dexycb_train_labels.pkl"))
+    parser.add_argument("--meshes", default=str(SHARED / "meshes"))
+    parser.add_argument("--lift", action="store_true", help="section 4: the scripted lift too")
+    parser.add_argument("--workers", type=int, default=None, help="lift scoring workers")
+    parser.add_argument("--sequence", default=None, metavar="RECORDING", help="section 5")
+    parser.add_argument("--peer-python", default="/work/peer-dex/bin/python")
+    parser.add_argument("--peer-urdf-dir", default=None)
     args = parser.parse_args()
+    if args.n > 0:
+        grasp_sections(args)
+    if args.dexycb:
+        if Path(args.labels).is_file():
+            print()
+            dexycb_section(Path(args.labels), Path(args.meshes), args.lift, args.workers)
+        else:
+            print(f"\n4. DexYCB: skipped (no label file at {args.labels}; pass --labels)")
+    if args.sequence:
+        print()
+        urdf = Path(args.peer_urdf_dir) if args.peer_urdf_dir else None
+        sequence_section(Path(args.sequence), Path(args.peer_python), urdf)
+
+
+def grasp_sections(args: argparse.Namespace) -> None:
 
     config = RetargetConfig()
     solvers = {
