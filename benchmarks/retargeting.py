@@ -164,13 +164,15 @@ def dexycb_section(labels: Path, meshes: Path, lift: bool, workers: int | None) 
     out = Path(tempfile.mkdtemp(prefix="retarget-bench-"))
     grasps = import_dgrasp(labels, meshes, out / "labels.npz", overwrite=True).grasps
     print(f"4. DexYCB: {len(grasps)} labels of {labels.name}; fits measured on the objects' hulls")
-    retarget_grasps(grasps[:2], with_object=True)  # loads the hulls once
+    from semgrasp_env.objects import load_object
+
+    assets = {name: load_object(name) for name in sorted({g.object for g in grasps})}
     measured_only = RetargetConfig(contact_iterations=0)  # the keypoint fit, measured
     print(f"   {'':22} {'contacts':>8} {'<=1mm':>6} {'>1mm in':>7} {'pen p50':>7} {'pen p95':>7} "
           f"{'tip med':>7} {'free tip':>8} {'ms':>6}")  # fmt: skip
     for name, config in (("keypoints only", measured_only), ("contact stage", None)):
         t0 = time.perf_counter()
-        fits = retarget_grasps(grasps, with_object=True, config=config)
+        fits = retarget_grasps(grasps, with_object=True, config=config, assets=assets)
         ms = 1000 * (time.perf_counter() - t0) / len(grasps)
         f = _contact_figures(fits)
         print(f"   {name:22} {f['contacts']:8d} {f['within']:5.1f}% {f['deep']:6.1f}% "

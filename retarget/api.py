@@ -96,14 +96,16 @@ def to_shadow(
     kp, ids, objects = _keypoints_of(grasps)
     n = len(kp)
     if isinstance(object, Mapping):
-        sdfs = []
+        sdfs, built = [], {}
         for i, name in enumerate(objects):
             if name not in object:
                 raise RetargetInputError(
                     f"grasp {ids[i] or i}: no geometry for object {name!r} in the mapping "
                     f"(it has {sorted(object)})"
                 )
-            sdfs.append(as_signed_distance(object[name]))
+            if name not in built:  # one signed distance per object, shared by its grasps
+                built[name] = as_signed_distance(object[name])
+            sdfs.append(built[name])
     else:
         sdf = as_signed_distance(object)
         sdfs = [sdf] * n

@@ -37,24 +37,37 @@ class HullSDF:
     Each hull is the intersection of its facets' half-spaces ``n . x + d <= 0``; its
     distance is ``max_i (n_i . x + d_i)``: exact inside and across faces, a lower bound
     near edges and corners outside (which only makes the loss act a little early).
-    The union's distance is the minimum over hulls.
+    The union's distance is the minimum over hulls. Points farther than ``exact_within_m``
+    from a hull's bounding sphere get the distance to that sphere instead (a lower bound,
+    with the sphere's normal): the planes of far hulls are not evaluated.
 
     Attributes:
         equations: One (F, 4) array per hull: unit outward normals and offsets.
+        spheres: One bounding sphere (x, y, z, radius) per hull, (H, 4).
+        exact_within_m: Beyond this distance from a hull's bounding sphere its planes are
+            skipped, metres.
     """
 
-    def __init__(self, hulls: Sequence[ArrayLike] | None = None, *, equations=None) -> None:
-        """Build from hull vertices (each (V, 3), V >= 4, metres) or ready equations.
+    exact_within_m = 0.02
+
+    def __init__(
+        self, hulls: Sequence[ArrayLike] | None = None, *, equations=None, spheres=None
+    ) -> None:
+        """Build from hull vertices (each (V, 3), V >= 4, metres) or ready equations and
+        bounding spheres.
 
         Raises:
             RetargetInputError: If a hull is malformed or flat.
         """
         if equations is not None:
             self.equations = [np.asarray(e, dtype=float) for e in equations]
+            if spheres is None:
+                raise RetargetInputError("HullSDF(equations=...) needs their bounding spheres")
+            self.spheres = np.asarray(spheres, dtype=float).reshape(len(self.equations), 4)
             return
         if hulls is None or len(hulls) == 0:
             raise RetargetInputError("HullSDF needs at least one convex hull (V, 3) of vertices")
-        eqs = []
+        eqs, spheres = [], []
         for i, verts in enumerate(hulls):
             v = np.asarray(verts, dtype=float)
             if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 4 or not np.isfinite(v).all():
@@ -66,19 +79,33 @@ class HullSDF:
                 eqs.append(ConvexHull(v).equations.copy())
             except QhullError as exc:
                 raise RetargetInputError(f"object hull {i} is flat or degenerate: {exc}") from exc
+            centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+            spheres.append([*centre, float(np.linalg.norm(v - centre, axis=1).max())])
         self.equations = eqs
+        self.spheres = np.asarray(spheres)
 
     def __call__(self, points: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
         p = np.asarray(points, dtype=float)
         best_d = np.full(p.shape[0], np.inf)
         best_n = np.zeros((p.shape[0], 3))
-        for eq in self.equations:
-            vals = p @ eq[:, :3].T + eq[:, 3]
+        offset = p[:, None, :] - self.spheres[None, :, :3]
+        reach = np.linalg.norm(offset, axis=2)
+        bound = reach - self.spheres[None, :, 3]  # (K, H): distance to each bounding sphere
+        for h, eq in enumerate(self.equations):
+            near = np.flatnonzero(bound[:, h] < self.exact_within_m)
+            far = np.flatnonzero((bound[:, h] >= self.exact_within_m) & (bound[:, h] < best_d))
+            if far.size:
+                best_d[far] = bound[far, h]
+                best_n[far] = offset[far, h] / reach[far, h, None]
+            if near.size == 0:
+                continue
+            vals = p[near] @ eq[:, :3].T + eq[:, 3]
             face = np.argmax(vals, axis=1)
-            d = vals[np.arange(p.shape[0]), face]
-            closer = d < best_d
-            best_d = np.where(closer, d, best_d)
-            best_n[closer] = eq[face[closer], :3]
+            d = vals[np.arange(near.size), face]
+            closer = d < best_d[near]
+            rows = near[closer]
+            best_d[rows] = d[closer]
+            best_n[rows] = eq[face[closer], :3]
         return best_d, best_n
 
     def transformed(self, rotation: ArrayLike, translation: ArrayLike) -> HullSDF:
@@ -89,7 +116,8 @@ class HullSDF:
         for eq in self.equations:
             n = eq[:, :3]
             out.append(np.column_stack([n @ r, n @ t + eq[:, 3]]))
-        return HullSDF(equations=out)
+        centres = (self.spheres[:, :3] - t) @ r  # x_F = R^T (x_object - t)
+        return HullSDF(equations=out, spheres=np.column_stack([centres, self.spheres[:, 3]]))
 
 
 class _TransformedSDF:

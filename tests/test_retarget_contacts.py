@@ -211,3 +211,26 @@ def test_retarget_cli_with_the_object_fits_as_the_env_does(tmp_path, capsys):
             assert fit.id == g.id
     finally:
         env.close()
+
+
+def test_hull_distance_skips_far_hulls_with_a_lower_bound():
+    """Near a hull the distance is its planes' (exact across faces); far from every hull's
+    bounding sphere it is the distance to that sphere, never more than the true one."""
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * 0.01
+    shift = np.array([0.2, 0.0, 0.0])
+    sdf = retarget.HullSDF([corners, corners + shift])
+    rng = np.random.default_rng(2)
+    points = rng.uniform(-0.15, 0.35, size=(2000, 3))
+    d, n = sdf(points)
+
+    def box(p, c):
+        q = np.abs(p - c) - 0.01
+        return np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0)
+
+    true = np.minimum(box(points, np.zeros(3)), box(points, shift))
+    assert np.all(d <= true + 1e-12)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0)
+    face = np.array([[0.015, 0.0, 0.0], [0.0, -0.02, 0.001], [0.2, 0.0, 0.025]])
+    np.testing.assert_allclose(sdf(face)[0], [0.005, 0.01, 0.015], atol=1e-12)
+    moved = sdf.transformed(np.eye(3), shift)  # x_object = x_F + shift
+    np.testing.assert_allclose(moved(face - shift)[0], sdf(face)[0], atol=1e-12)
