@@ -19,7 +19,7 @@ install: $(STAMP)
 $(STAMP): pyproject.toml setup.py $(LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -c "import torch" 2>/dev/null || $(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -c $(LOCK) -e ".[dev]"
+	$(BIN)/python -m pip install -q -c $(LOCK) -e ".[dev,ray]"
 	touch $(STAMP)
 
 # Needs: Python >= 3.10; for the rendering tests an OpenGL backend (Debian's libosmesa6
@@ -37,7 +37,7 @@ test: install
 test-latest:
 	test -x $(LATEST)/bin/python || $(PYTHON) -m venv $(LATEST)
 	$(LATEST)/bin/python -c "import torch" 2>/dev/null || $(LATEST)/bin/python -m pip install -q torch==2.13.0
-	$(LATEST)/bin/python -m pip install -q -c requirements/torch.txt --upgrade --upgrade-strategy eager -e ".[dev,docs]"
+	$(LATEST)/bin/python -m pip install -q -c requirements/torch.txt --upgrade --upgrade-strategy eager -e ".[dev,docs,ray]"
 	$(LATEST)/bin/python requirements/drift.py $(LOCK)
 	$(LATEST)/bin/python $(PYTEST) || { echo "make test-latest: the suite fails with the newest allowed versions (listed above as differing from $(LOCK)); pin or fix them" >&2; exit 1; }
 
@@ -54,7 +54,7 @@ demo: install
 # Offline: no plugin fetches anything.
 DOCS_STAMP := $(VENV)/.docs-installed
 $(DOCS_STAMP): $(STAMP) pyproject.toml $(LOCK)
-	$(BIN)/python -m pip install -q -c $(LOCK) -e ".[dev,docs]"
+	$(BIN)/python -m pip install -q -c $(LOCK) -e ".[dev,docs,ray]"
 	touch $(DOCS_STAMP)
 
 docs: $(DOCS_STAMP)

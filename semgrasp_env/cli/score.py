@@ -58,7 +58,27 @@ def register(subparsers) -> None:
         "--trials", type=int, default=1, metavar="K", help="episodes per grasp (default 1)"
     )
     parser.add_argument(
-        "--workers", type=int, default=None, metavar="W", help="processes (default: all cores)"
+        "--workers",
+        type=int,
+        default=None,
+        metavar="W",
+        help="processes (default: all cores); with --backend ray, tasks at a time "
+        "(default: every CPU of the cluster)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local: this machine's process pool (default); ray: the chunks as Ray tasks "
+        "on a cluster (pip install 'semgrasp-env[ray]'; objects and policies travel with "
+        "the work; the same results.jsonl, resume and report)",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="with --backend ray: the cluster to use (auto, ray://HOST:10001, HOST:6379); "
+        "default: start a local Ray instance for this run",
     )
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed, >= 0 (default 0)")
     parser.add_argument(
@@ -206,6 +226,10 @@ def _command(args: argparse.Namespace) -> str:
         parts.append("--no-metrics")
     if args.max_penetration is not None:
         parts += ["--max-penetration", f"{args.max_penetration:g}"]
+    if args.backend != "local":
+        parts += ["--backend", args.backend]
+    if args.address is not None:
+        parts += ["--address", args.address]
     return shlex.join(parts)
 
 
@@ -227,6 +251,8 @@ def run(args: argparse.Namespace) -> int:
         pictures=args.pictures,
         progress=not args.no_progress,
         command=_command(args),
+        backend=args.backend,
+        address=args.address,
     )
     stale = summary.get("stale_lock")
     if stale:

@@ -14,7 +14,9 @@ Modules, one concept each:
 - ``policy``: the controller choice (scripted, shipped PPO policies, a PPO zip);
 - ``envs``: the lift environment of each hand;
 - ``episode``: one scored episode;
-- ``worker`` / ``pool``: scoring chunks of grasps in one process / over processes.
+- ``worker`` / ``pool``: scoring chunks of grasps in one process / over processes;
+- ``ray_pool``: the same chunks as Ray tasks on a cluster, objects and policies shipped
+  with them (``backend="ray"``; Ray is optional: ``pip install semgrasp-env[ray]``).
 """
 
 from __future__ import annotations

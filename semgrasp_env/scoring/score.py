@@ -137,6 +137,8 @@ def score_grasps(
     max_penetration_cm: float | None = None,
     progress: bool = True,
     command: str | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Score grasps by lift success and write ``results.jsonl``, ``summary.json`` and
     ``report.md`` into ``out``.
@@ -152,7 +154,8 @@ def score_grasps(
         policy: "scripted", "mano" / "shadow" (that hand's shipped PPO policy),
             "trained" (each hand's shipped policy), or a path to an SB3 PPO ``.zip``.
         trials: Episodes per grasp and hand; trial k resets with seed ``seed + k``.
-        workers: Worker processes (None: every core this process may use; 1: in-process).
+        workers: Worker processes (None: every core this process may use; 1: in-process);
+            with ``backend="ray"``, Ray tasks at a time (None: every CPU of the cluster).
         seed: Run seed.
         protocol: "semgrasp" (lift 10 cm) or "dgrasp" (the table drops away).
         deterministic: Deterministic actions (``predict(deterministic=...)``).
@@ -167,6 +170,13 @@ def score_grasps(
             0.5 is the rule of Grasp-as-You-Say (DexGYS): held, and max penetration < 5 mm.
         progress: Show a tqdm progress bar (on stderr).
         command: The command line, quoted in the report.
+        backend: "local" (default: this machine's process pool) or "ray" (the chunks as
+            Ray tasks on the cluster ``ray.init(address=address)`` reaches, objects and
+            policies shipped through Ray's object store;
+            :mod:`semgrasp_env.scoring.ray_pool`; ``pip install semgrasp-env[ray]``). The
+            results do not depend on it, so a run may be resumed with the other.
+        address: The Ray cluster (``"auto"``, ``"ray://HOST:10001"``, ``"HOST:6379"``);
+            None starts a local Ray instance for the call. Only with ``backend="ray"``.
 
     Returns:
         The summary (also written to ``out/summary.json``): see
@@ -206,6 +216,15 @@ def score_grasps(
         raise ConfigError(f"trials must be a positive integer, got {trials!r}")
     if workers is not None and (int(workers) != workers or workers < 1):
         raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+    if backend not in ("local", "ray"):
+        raise ConfigError(f"backend must be 'local' or 'ray', got {backend!r}")
+    if address is not None and backend != "ray":
+        raise ConfigError("address (--address) is the Ray cluster's: pass backend='ray' with it")
+    if backend == "ray":
+        from semgrasp_env.scoring.ray_pool import _NO_RAY, ray_available
+
+        if not ray_available():
+            raise ConfigError(_NO_RAY)
     if int(pictures) != pictures or pictures < 0:
         raise ConfigError(f"pictures must be a non-negative integer, got {pictures!r}")
     from semgrasp_env.envs.protocol import PROTOCOLS
@@ -250,7 +269,7 @@ def score_grasps(
         return _score_locked(
             start, lock, out_dir, good, entries, rejected, digest, source, hands, policy_name,
             sources, trials, workers, seed, protocol, deterministic, metrics_config, pictures,
-            env_kwargs, max_penetration_cm, progress, command,
+            env_kwargs, max_penetration_cm, progress, command, backend, address,
         )  # fmt: skip
     finally:
         lock.release()
@@ -259,7 +278,7 @@ def score_grasps(
 def _score_locked(
     start, lock, out_dir, good, entries, rejected, digest, source, hands, policy_name,
     sources, trials, workers, seed, protocol, deterministic, metrics_config, pictures,
-    env_kwargs, max_penetration_cm, progress, command,
+    env_kwargs, max_penetration_cm, progress, command, backend="local", address=None,
 ) -> dict[str, Any]:  # fmt: skip
     """The run, once its folder is locked (see :func:`score_grasps`)."""
     store = ResultsStore.open(out_dir)
@@ -320,8 +339,13 @@ def _score_locked(
         ]
         # Workers start (importing takes them ~1 s) while the objects are checked here;
         # they get no chunk before the check, which also builds a new mesh's hulls once.
-        n_workers = max(1, min(workers or default_workers(), len(todo)))
-        with WorkerPool(job, n_workers) as pool:
+        if backend == "ray" and todo:
+            from semgrasp_env.scoring.ray_pool import RayPool
+
+            pool_of_run = RayPool(job, workers, address, limit=len(todo))
+        else:
+            pool_of_run = WorkerPool(job, max(1, min(workers or default_workers(), len(todo))))
+        with pool_of_run as pool:
             broken = _check_objects([good[i] for i, _, _ in todo], env_kwargs) if todo else {}
             store.extend(
                 error_record(job, i, h, k, broken[good[i].object])
@@ -329,7 +353,7 @@ def _score_locked(
                 if good[i].object in broken
             )
             todo = [(i, h, k) for i, h, k in todo if good[i].object not in broken]
-            chunks = plan_chunks(job, todo, n_workers)
+            chunks = plan_chunks(job, todo, pool.workers)
             total = len(hands) * len(good) * trials
             # The first worker to run out of chunks frees a core: import matplotlib for
             # the plots there, in a thread, while the others finish.
