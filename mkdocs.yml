@@ -57,6 +57,7 @@ nav:
       - Shadow hand and retargeting: shadow.md
       - Training and policies: policies.md
       - Scoring grasps: scoring.md
+      - Scoring on a cluster (Ray): cluster.md
   - Format specification: format.md
   - Benchmarks and figures: benchmarks.md
   - API reference: api/index.md

@@ -13,12 +13,21 @@ Prints, per configuration (workers, physical metrics on/off):
 
 Target (issue 8): >= 10 grasps/s on 2 cores with the scripted policy.
 
+``--backend ray`` (issue 20; needs ``pip install semgrasp-env[ray]``) times instead, on the
+same grasps in one run: the local pool and the Ray backend side by side per worker count
+(Ray: a local instance started by the call, as ``score --backend ray`` without
+``--address``; target >= 0.8 x the local pool for 144 grasps), then a simulated
+multi-node cluster (``ray.cluster_utils.Cluster``: one raylet of 1 CPU per node, all on
+this machine, started before the timed call as an existing cluster is) with 1 and 2
+nodes: how throughput grows with nodes, as far as this machine's 2 cores let it show.
+
 Grasps: the bundled default set (``assets/grasps/default.npz``) or ``--grasps FILE``.
 Failed lifts end early, so the rate depends on the set: the figure is quoted with the mean
 episode length it prints.
 
     .venv/bin/python benchmarks/score_speed.py                  # 2 workers, metrics on/off
     .venv/bin/python benchmarks/score_speed.py --n 120 --workers 1 2
+    .venv/bin/python benchmarks/score_speed.py --backend ray --n 144 --workers 1 2
 """
 
 from __future__ import annotations
@@ -89,8 +98,14 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=60, help="grasps scored per run")
     parser.add_argument("--workers", type=int, nargs="+", default=[2])
     parser.add_argument("--hand", choices=("mano", "shadow"), default="mano")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local")
     args = parser.parse_args()
     load_before = os.getloadavg()[0]
+    if args.backend == "ray":
+        ray_comparison(args)
+        print(f"Load average before the runs: {load_before:.2f}, after: "
+              f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")  # fmt: skip
+        return
 
     grasps, source = _grasps(args.grasps, args.n)
     rate, steps, steps_full = physics_limit(grasps, args.hand)
@@ -132,10 +147,39 @@ def main() -> None:
     print(f"Load average before the runs: {load_before:.2f}, after: {load:.2f} on {cpus} CPUs")
 
 
-def _timed(grasps_arg, n: int, workers: int, metrics: bool, hand: str):
+def ray_comparison(args) -> None:
+    grasps, source = _grasps(args.grasps, args.n)
+    print(f"grasps: {len(grasps)} from {source}; hand {args.hand}, scripted policy, metrics on")
+    print(f"{'workers':>7} {'local g/s':>10} {'ray g/s':>8} {'ratio':>6}")
+    for workers in args.workers:
+        t_local, s_local = _timed(args.grasps, len(grasps), workers, True, args.hand)
+        t_ray, s_ray = _timed(args.grasps, len(grasps), workers, True, args.hand, backend="ray")
+        assert s_local["success_rate"] == s_ray["success_rate"]
+        print(f"{workers:>7} {len(grasps) / t_local:>10.2f} {len(grasps) / t_ray:>8.2f} "
+              f"{t_local / t_ray:>6.2f}")  # fmt: skip
+    print("target: ray >= 0.8 x the local pool (one call in a fresh process each; Ray's "
+          "includes starting its local instance)")  # fmt: skip
+    print()
+    print("an existing cluster (ray.cluster_utils.Cluster, started before the timed call; "
+          "one raylet per node, all on this machine):")  # fmt: skip
+    print(f"{'nodes':>7} {'CPUs':>5} {'ray g/s':>8} {'vs 1 node':>9}")
+    base = None
+    for nodes, cpus in ((1, 1), (2, 1), (1, 2)):
+        t, _ = _timed(args.grasps, len(grasps), nodes * cpus, True, args.hand, backend="ray",
+                      nodes=nodes, cpus=cpus)  # fmt: skip
+        rate = len(grasps) / t
+        base = base or rate
+        print(f"{nodes:>7} {nodes * cpus:>5} {rate:>8.2f} {rate / base:>9.2f}")
+    print("(all nodes share this machine's cores: more nodes than cores cannot add speed; "
+          "what is measured is that the chunks spread over nodes and the rate follows the "
+          "CPUs they have)")  # fmt: skip
+
+
+def _timed(grasps_arg, n: int, workers: int, metrics: bool, hand: str, **extra):
     """Wall time of one ``score_grasps`` call in a fresh interpreter (as a CLI run: the
     call's own imports, e.g. matplotlib for the plots, are paid), and its summary."""
-    args = {"grasps": grasps_arg, "n": n, "workers": workers, "metrics": metrics, "hand": hand}
+    args = {"grasps": grasps_arg, "n": n, "workers": workers, "metrics": metrics, "hand": hand,
+            **extra}  # fmt: skip
     out = subprocess.run(
         [sys.executable, __file__, "--child", json.dumps(args)],
         check=True,
@@ -152,6 +196,17 @@ def _child(spec: str) -> None:
 
     args = json.loads(spec)
     grasps, _ = _grasps(args["grasps"], args["n"])
+    cluster = None
+    address = None
+    if args.get("nodes"):
+        from ray.cluster_utils import Cluster
+
+        cpus = args.get("cpus", 1)
+        cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": cpus})
+        for _ in range(args["nodes"] - 1):
+            cluster.add_node(num_cpus=cpus)
+        cluster.wait_for_nodes()
+        address = cluster.address
     with tempfile.TemporaryDirectory() as out:
         t = time.perf_counter()
         s = score_grasps(
@@ -162,8 +217,15 @@ def _child(spec: str) -> None:
             metrics=args["metrics"],
             pictures=0,
             progress=False,
+            backend=args.get("backend", "local"),
+            address=address,
         )
         wall = time.perf_counter() - t
+        if cluster is not None:
+            import ray
+
+            ray.shutdown()
+            cluster.shutdown()
         rows = [json.loads(x) for x in (Path(out) / "results.jsonl").open()]
     assert len(rows) == len(grasps)
     print(json.dumps({"wall": wall, "summary": {"success_rate": s["success_rate"]}}))
