@@ -43,6 +43,7 @@ from semgrasp_env.envs.observation import observation_layout
 from semgrasp_env.envs.physics import PhysicsConfig
 from semgrasp_env.envs.placement import lowest_geom_z, palm_down_rotation
 from semgrasp_env.envs.protocol import Protocol, Schedule
+from semgrasp_env.envs.randomization import DomainRandomization
 from semgrasp_env.envs.scene import LiftScene, build_scene
 from semgrasp_env.envs.success import LiftVerdict, judge_lift
 from semgrasp_env.envs.validation import (
@@ -149,6 +150,10 @@ class LiftEnv(gym.Env, EzPickle):
         physics: MuJoCo settings; None for the measured defaults.
         grasp_close: Settings of the scripted close (the thumb's pre-shape and the press;
             :mod:`~semgrasp_env.envs.grasp_close`); None for the measured defaults.
+        randomization: Per-episode randomisation for training (the reference, the start
+            pose, friction, mass, servo gains, noise;
+            :class:`~semgrasp_env.envs.randomization.DomainRandomization`); None (default):
+            none, every episode of a grasp the same.
         keypoint_weight: Weight of :meth:`reward_keypoints`.
         pose_weight: Weight of :meth:`reward_pose`.
         contact_weight: Weight of :meth:`reward_contact`.
@@ -174,6 +179,7 @@ class LiftEnv(gym.Env, EzPickle):
         height: int = 360,
         physics: PhysicsConfig | None = None,
         grasp_close: CloseConfig | None = None,
+        randomization: DomainRandomization | None = None,
         keypoint_weight: float = 1.0,
         pose_weight: float = 0.5,
         contact_weight: float = 0.5,
@@ -196,6 +202,7 @@ class LiftEnv(gym.Env, EzPickle):
             height=height,
             physics=physics,
             grasp_close=grasp_close,
+            randomization=randomization,
             keypoint_weight=keypoint_weight,
             pose_weight=pose_weight,
             contact_weight=contact_weight,
@@ -208,6 +215,8 @@ class LiftEnv(gym.Env, EzPickle):
         self.protocol = Protocol(name=protocol, lift_height=lift_height)
         self.physics = physics or PhysicsConfig()
         self.close_config = grasp_close or CloseConfig()
+        self.randomization = randomization
+        self._nominal: dict[int, tuple] = {}  # scene id -> its model's nominal parameters
         self.object_mass = object_mass
         self.friction = friction
         self.slide_threshold = slide_threshold
@@ -363,6 +372,12 @@ class LiftEnv(gym.Env, EzPickle):
         if self._scene is not previous:
             self._close_renderer()
         placed = self.placement(index)
+        rand = self.randomization
+        if rand is not None:
+            if rand.changes_physics:
+                self._draw_physics(rand)
+            if rand.perturbs_reference:
+                placed = self._perturbed(placed, rand)
         R, t, ref, near = placed.R, placed.t, placed.reference, placed.reference_contacts
         self._wrist_pos_ref = placed.wrist_position
         scene, m, d = self._scene, self._scene.model, self._scene.data
@@ -392,6 +407,9 @@ class LiftEnv(gym.Env, EzPickle):
         self._target = self._targets[0]
         d.mocap_pos[scene.target_mocap] = self._mocap_targets[0]
         d.qpos[scene.hand_qpos] = self._target
+        if rand is not None and rand.start_wrist_m:
+            s = rand.start_wrist_m
+            d.qpos[scene.hand_qpos[:3]] += self.np_random.uniform(-s, s, 3)
         d.ctrl[:] = self._ctrl_targets[0]
         mujoco.mj_forward(m, d)
         self._warnings0 = scene.warning_count()
@@ -407,7 +425,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._lift = 0.0
         self._touched_table = False
         self._verdict: LiftVerdict | None = None
-        obs = self._observation(self._schedules[0])
+        obs = self._noisy(self._observation(self._schedules[0]))
         info = {
             "grasp_index": index,
             "grasp_id": grasp.id,
@@ -447,6 +465,9 @@ class LiftEnv(gym.Env, EzPickle):
         if not hasattr(self, "_step_count"):
             raise reset_needed(self)
         action = check_action(action, self.action_space.shape)
+        if self.randomization is not None and self.randomization.action_noise:
+            noise = self.np_random.normal(0.0, self.randomization.action_noise, action.shape)
+            action = np.clip(action + noise, -1.0, 1.0)
         scene, m, d = self._scene, self._scene.model, self._scene.data
         self._step_count += 1
         k = min(self._step_count, self.max_steps)  # stepping past the end holds the last
@@ -478,7 +499,7 @@ class LiftEnv(gym.Env, EzPickle):
         if unstable:
             obs, self._kp_dist = np.zeros(self._obs_size), 0.0
         else:
-            obs = self._observation(s)
+            obs = self._noisy(self._observation(s))
         # The object's position in the wrist frame is a sensor (see the observation).
         k = 2 * self._k3
         rel, z = self._sd[k : k + 3].copy(), d.xpos[scene.object_body, 2]
@@ -525,6 +546,75 @@ class LiftEnv(gym.Env, EzPickle):
         if self.render_mode == "human":
             self.render()
         return obs, reward, bool(terminated), False, info
+
+    # ------------------------------------------------------------------ randomisation
+    def _draw_physics(self, rand: DomainRandomization) -> None:
+        """Set this episode's hand friction, object mass and finger gains: the scene's
+        nominal values times factors drawn from the ranges."""
+        scene, m = self._scene, self._scene.model
+        key = id(scene)
+        fingers = np.arange(6, m.nu)  # ctrl layout of both hands: 6 wrist actuators first
+        if key not in self._nominal:
+            self._nominal[key] = (
+                m.geom_friction[scene.hand_geoms, 0].copy(),
+                float(m.body_mass[scene.object_body]),
+                m.body_inertia[scene.object_body].copy(),
+                m.actuator_gainprm[fingers, 0].copy(),
+                m.actuator_biasprm[fingers, 1].copy(),
+            )
+        friction, mass, inertia, gain, bias = self._nominal[key]
+        rng = self.np_random
+        f, w, k = (rng.uniform(*r) for r in (rand.hand_friction, rand.object_mass,
+                                              rand.finger_gain))  # fmt: skip
+        m.geom_friction[scene.hand_geoms, 0] = friction * f
+        m.body_mass[scene.object_body] = mass * w
+        m.body_inertia[scene.object_body] = inertia * w
+        m.actuator_gainprm[fingers, 0] = gain * k
+        m.actuator_biasprm[fingers, 1] = bias * k
+
+    def _perturbed(self, placed: Placement, rand: DomainRandomization) -> Placement:
+        """``placed`` with its reference moved (see ``DomainRandomization``): the wrist,
+        the finger joints (clipped to their ranges; coupled joints follow), and what is
+        derived from the reference pose (the goal keypoints, the wrist target, the open
+        hand's wrist)."""
+        scene, m, d = self._scene, self._scene.model, self._scene.data
+        rng = self.np_random
+        q = placed.reference.qpos.copy()
+        q[:3] += rng.uniform(-rand.reference_wrist_m, rand.reference_wrist_m, 3)
+        q[3:6] += rng.uniform(-rand.reference_wrist_rad, rand.reference_wrist_rad, 3)
+        q[6:] += rng.uniform(-rand.reference_joint_rad, rand.reference_joint_rad, len(q) - 6)
+        joints = m.jnt_qposadr.tolist()
+        for i, adr in enumerate(scene.hand_qpos[6:], start=6):
+            j = joints.index(int(adr))
+            if m.jnt_limited[j]:
+                q[i] = np.clip(q[i], *m.jnt_range[j])
+        for driver, (follower, ratio) in self.hand.coupled.items():
+            q[follower] = ratio * q[driver]
+        opened = placed.open_qpos.copy()
+        opened[:6] = q[:6]
+        mujoco.mj_resetData(m, d)
+        d.qpos[scene.hand_qpos] = q
+        d.qpos[scene.object_qpos : scene.object_qpos + 3] = placed.t
+        d.qpos[scene.object_qpos + 3 : scene.object_qpos + 7] = _quat(placed.R)
+        mujoco.mj_kinematics(m, d)
+        goal = (d.site_xpos[scene.keypoint_sites] - placed.t) @ placed.R
+        return placed._replace(
+            reference=HandReference(q, placed.reference.residual_m),
+            open_qpos=opened,
+            goal_keypoints=goal,
+            wrist_rotation=d.xmat[scene.wrist_body].reshape(3, 3).copy(),
+            wrist_position=d.xpos[scene.wrist_body].copy(),
+        )
+
+    def _noisy(self, obs: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``obs`` with the observation noise (not on the contact flags, the phase, its
+        progress and the time, which come last)."""
+        rand = self.randomization
+        if rand is None or not rand.observation_noise:
+            return obs
+        end = self._slices.contacts.start
+        obs[:end] += self.np_random.normal(0.0, rand.observation_noise, end)
+        return obs
 
     # ------------------------------------------------------------------ sensing
     def _object_touches_table(self) -> bool:

@@ -30,6 +30,7 @@ from semgrasp_env._headless import has_display
 from semgrasp_env.envs.grasp_close import CloseConfig
 from semgrasp_env.envs.physics import PhysicsConfig
 from semgrasp_env.envs.protocol import PROTOCOLS
+from semgrasp_env.envs.randomization import DomainRandomization
 from semgrasp_env.errors import ActionError, ConfigError, ResetNeededError
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.mano.model import ManoHandConfig
@@ -137,6 +138,10 @@ _CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "grasp_close": (
         lambda v: v is None or isinstance(v, CloseConfig),
         "a semgrasp_env.envs.grasp_close.CloseConfig(...), or None for the measured defaults",
+    ),
+    "randomization": (
+        lambda v: v is None or isinstance(v, DomainRandomization),
+        "a semgrasp_env.envs.randomization.DomainRandomization(...), or None for none",
     ),
     "keypoint_weight": _WEIGHT,
     "pose_weight": _WEIGHT,
