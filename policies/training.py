@@ -21,6 +21,7 @@ The folder layout is in :mod:`policies.layout`.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -34,6 +35,7 @@ from semgrasp_env.policies.environment import env_id, load_grasp_set, make_vec_e
 from semgrasp_env.policies.errors import ConfigError, PolicyFileError
 from semgrasp_env.policies.hyperparams import RESIDUAL_WRAPPER, Hyperparams, read_hyperparams
 
+from semgrasp_env.envs.randomization import DomainRandomization
 from semgrasp_env.grasp import ReferenceGrasp
 
 __all__ = ["METADATA_FORMAT", "TrainResult", "train"]
@@ -84,6 +86,7 @@ def train(
     progress_bar: bool = True,
     verbose: int = 0,
     command: str | None = None,
+    randomization: DomainRandomization | None = None,
 ) -> TrainResult:
     """Train a PPO lift policy for ``hand`` on ``grasps`` and save it in ``out``.
 
@@ -110,6 +113,12 @@ def train(
         verbose: SB3 verbosity (0 quiet, 1 logs the training table to stdout).
         command: The command line that started the run, recorded in ``policy.json``
             (the CLI passes its own).
+        randomization: Per-episode randomisation of the training envs only
+            (:class:`~semgrasp_env.envs.randomization.DomainRandomization`: the reference,
+            the start pose, physics, noise); the evaluations run on the unperturbed
+            grasps and physics. Recorded in ``policy.json`` (``randomization``), outside
+            ``env_kwargs``, so a loaded policy is evaluated without it. On resume, the
+            call's setting applies.
 
     Returns:
         A :class:`TrainResult`.
@@ -153,6 +162,13 @@ def train(
         eval_fits = fits
     out.mkdir(parents=True, exist_ok=True)
 
+    if randomization is not None and not isinstance(randomization, DomainRandomization):
+        raise ConfigError(
+            f"randomization must be a DomainRandomization(...) or None, got {randomization!r}"
+        )
+    train_kwargs = dict(hp.env_kwargs)
+    if randomization is not None:
+        train_kwargs["randomization"] = randomization
     torch.set_num_threads(torch_threads)
     venv = make_vec_env(
         hand,
@@ -161,7 +177,7 @@ def train(
         seed=seed,
         vec_env=vec_env,
         fits=fits,
-        env_kwargs=hp.env_kwargs,
+        env_kwargs=train_kwargs,
         residual=hp.residual,
         monitor_dir=out / layout.MONITOR_DIR,
     )
@@ -228,6 +244,9 @@ def train(
         hand, gym_id, hp, grasps, train_set, eval_path, eval_set, eval_grasps is None,
         fits, seed, venv,
     )  # fmt: skip
+    metadata["randomization"] = (
+        None if randomization is None else _plain(dataclasses.asdict(randomization))
+    )
     metadata["command"] = command
     # Every command of a resumed run, oldest first (reproducing it means running them all).
     earlier = previous.get("commands") or [c for c in [previous.get("command")] if c]

@@ -415,3 +415,34 @@ def test_loads_a_model_in_rl_zoo_layout_without_metadata(run_dir, tmp_path):
     reference = policies.load(run_dir)
     obs = np.linspace(-1, 1, reference.model.observation_space.shape[0])
     np.testing.assert_array_equal(policy(obs), reference(obs))
+
+
+def test_randomised_training_keeps_the_evaluations_plain(tmp_path, monkeypatch):
+    from semgrasp_env.policies import environment
+
+    from semgrasp_env.envs.randomization import DomainRandomization
+
+    made = []
+    real = environment.make_env
+
+    def spy(hand, grasps, **kwargs):
+        env = real(hand, grasps, **kwargs)
+        made.append((kwargs.get("cycle", False), env.unwrapped.randomization))
+        return env
+
+    monkeypatch.setattr(environment, "make_env", spy)
+    out = tmp_path / "random"
+    policies.train(
+        "mano", GRASPS, out, timesteps=256, overrides=TINY_OVERRIDES, eval_freq=256,
+        checkpoint_freq=0, progress_bar=False, randomization=DomainRandomization.dgrasp(),
+    )  # fmt: skip
+    training = [r for cycle, r in made if not cycle]
+    evaluation = [r for cycle, r in made if cycle]
+    assert training and all(r == DomainRandomization.dgrasp() for r in training)
+    assert evaluation and all(r is None for r in evaluation)
+    meta = json.loads((out / layout.METADATA).read_text())
+    assert meta["randomization"]["reference_wrist_m"] == 0.02
+    assert "randomization" not in meta["env_kwargs"]
+    assert policies.load(out).env_kwargs == {}
+    with pytest.raises(ConfigError, match="randomization must be"):
+        policies.train("mano", GRASPS, tmp_path / "bad", timesteps=8, randomization={"a": 1})

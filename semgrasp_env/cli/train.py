@@ -105,6 +105,15 @@ def register(subparsers) -> None:
         default=100_000,
         help="env steps between checkpoints (default 100000; 0: none)",
     )
+    parser.add_argument(
+        "--randomize",
+        choices=("none", "dgrasp"),
+        default="none",
+        help="per-episode randomisation of the training envs (evaluations stay plain): "
+        "none (default), or dgrasp: D-Grasp's reset noise (wrist +-2 cm, joints +-0.05 rad) "
+        "with friction, mass and servo-gain ranges and a little noise "
+        "(DomainRandomization.dgrasp())",
+    )
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     add_no_progress(parser)
     parser.add_argument("--verbose", action="store_true", help="print SB3's training table")
@@ -129,6 +138,8 @@ def command(args: argparse.Namespace) -> str:
         words += ["--vec-env", args.vec_env]
     words += ["--eval-freq", f"{int(args.eval_freq)}"]
     words += ["--checkpoint-freq", f"{int(args.checkpoint_freq)}"]
+    if args.randomize != "none":
+        words += ["--randomize", args.randomize]
     if args.threads != 1:
         words += ["--threads", str(args.threads)]
     return " ".join(shlex.quote(w) for w in words)
@@ -144,6 +155,12 @@ def _checked_grasps(name_or_path: str) -> Path:
     if not load_grasps(path):
         raise GraspFileError(f"{name_or_path}: the file holds no grasps")
     return path
+
+
+def _randomization(name: str):
+    from semgrasp_env.envs.randomization import DomainRandomization
+
+    return DomainRandomization.dgrasp() if name == "dgrasp" else None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -175,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
         progress_bar=not args.no_progress,
         verbose=int(args.verbose),
         command=command(args),
+        randomization=_randomization(args.randomize),
     )
     best = "n/a" if result.best_success_rate is None else f"{100 * result.best_success_rate:.1f} %"
     print(
