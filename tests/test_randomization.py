@@ -150,3 +150,21 @@ def test_a_randomised_env_pickles():
         clone.close()
     finally:
         env.close()
+
+
+def test_a_lighter_object_stays_stable():
+    """Its mass changed after compiling, MuJoCo's derived constants must follow (grasp 46
+    of the default set blew up at half the mass before they did)."""
+    from semgrasp_env.scoring.episode import run_episode
+
+    env = gym.make(IDS[0], grasps="default", randomization=DomainRandomization(
+        object_mass=(0.5, 0.5)))  # fmt: skip
+    try:
+        result = run_episode(env, ScriptedGrasp(env), 46, seed=46)
+        assert result.failure != "unstable"
+        base = env.unwrapped
+        assert base.model.body_mass[base._scene.object_body] == pytest.approx(
+            0.5 * base._nominal[id(base._scene)][1]
+        )
+    finally:
+        env.close()

@@ -571,6 +571,10 @@ class LiftEnv(gym.Env, EzPickle):
         m.body_inertia[scene.object_body] = inertia * w
         m.actuator_gainprm[fingers, 0] = gain * k
         m.actuator_biasprm[fingers, 1] = bias * k
+        # The constants MuJoCo derives from masses (the constraints' inverse weights, which
+        # set their softness) follow the new mass; stale, a lighter object can blow up.
+        mujoco.mj_setConst(m, scene.data)
+        m.site_sameframe[scene.goal_sites] = 0  # they move each reset (see build_scene)
 
     def _perturbed(self, placed: Placement, rand: DomainRandomization) -> Placement:
         """``placed`` with its reference moved (see ``DomainRandomization``): the wrist,
