@@ -26,7 +26,9 @@ Faults:
 - The caller dies (``kill -9``): ``results.jsonl`` holds what was written; a rerun
   resumes. A cluster this call started goes with it (Ray's own process reaper); on an
   existing cluster the tasks of a dead driver are cancelled by Ray.
-- Ctrl-C: the pending tasks are cancelled and the results so far are kept.
+- Ctrl-C: the caller's alone (the tasks ignore SIGINT, as the local pool's workers do):
+  the pending tasks are cancelled, a local instance this call started is stopped, and
+  the results so far are kept.
 """
 
 from __future__ import annotations
@@ -215,10 +217,21 @@ def _worker_for(token: str, job: Job, shipment: Shipment):
     return local, worker
 
 
+def _ignore_sigint() -> None:
+    """The terminal's Ctrl-C is the caller's to handle (as for the local pool's workers):
+    a worker that also took it would fail its task while the caller leaves the cluster."""
+    import signal
+
+    with contextlib.suppress(ValueError):  # not the main thread: nothing to do
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def warm_up() -> int:
     """Import what scoring needs (a Ray worker process's first task, while the caller
     still prepares the chunks); return the process id."""
     import importlib
+
+    _ignore_sigint()
 
     for module in ("semgrasp_env.envs", "semgrasp_env.scoring.worker"):  # MuJoCo, Gymnasium
         importlib.import_module(module)
@@ -229,6 +242,7 @@ def score_chunk(token: str, job: Job, shipment: Shipment, chunk: Chunk) -> list[
     """Score one chunk on this node (the body of a Ray task): every record at once."""
     from semgrasp_env.scoring.worker import configure_logging, remove_logging
 
+    _ignore_sigint()
     aliases = {alias: o for o, (alias, _) in shipment.objects.items()}
     _, worker = _worker_for(token, job, shipment)
     route = configure_logging(job.log_path if Path(job.log_path or "").parent.is_dir() else None)
@@ -345,9 +359,12 @@ class RayPool:
                         ]
                     yield from records
         finally:
+            # Tasks left (Ctrl-C, or the caller stopped reading): ask Ray to cancel them.
+            # Not force=True: killing a worker that is replying can crash the driver's core
+            # worker; leaving the cluster (our own instance stops) ends them anyway.
             for ref in running:
                 with contextlib.suppress(Exception):
-                    ray.cancel(ref, force=True)
+                    ray.cancel(ref, force=False)
 
 
 def _first_line(exc: BaseException) -> str:
