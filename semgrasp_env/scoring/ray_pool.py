@@ -39,6 +39,7 @@ import hashlib
 import json
 import os
 import tempfile
+import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -198,23 +199,26 @@ def unpack(shipment: Shipment, job: Job, root: Path | None = None) -> Job:
     return dataclasses.replace(job, grasps=grasps, sources=sources)
 
 
-# The worker of the run this process last scored for: (run token, local job, Worker).
+# The run this process last scored for: (run token, its Worker, its log route).
 _CURRENT: list = []
 
 
 def _worker_for(token: str, job: Job, shipment: Shipment):
-    """This process's Worker of run ``token`` (kept between its tasks, so consecutive
-    chunks of one object reuse the environment, as a local worker process does)."""
-    from semgrasp_env.scoring.worker import Worker
+    """This process's Worker of run ``token``, set up (files unpacked, logging routed) at
+    its first task and kept between its tasks, as a local worker process keeps its one:
+    consecutive chunks of one object reuse the environment."""
+    from semgrasp_env.scoring.worker import Worker, configure_logging, remove_logging
 
     if _CURRENT and _CURRENT[0][0] == token:
-        return _CURRENT[0][1], _CURRENT[0][2]
+        return _CURRENT[0][1]
     while _CURRENT:
-        _CURRENT.pop()[2].close()
-    local = unpack(shipment, job)
-    worker = Worker(local)
-    _CURRENT.append((token, local, worker))
-    return local, worker
+        _, worker, route = _CURRENT.pop()
+        worker.close()
+        remove_logging(route)
+    route = configure_logging(job.log_path if Path(job.log_path or "").parent.is_dir() else None)
+    worker = Worker(unpack(shipment, job))
+    _CURRENT.append((token, worker, route))
+    return worker
 
 
 def _ignore_sigint() -> None:
@@ -240,25 +244,14 @@ def warm_up() -> int:
 
 def score_chunk(token: str, job: Job, shipment: Shipment, chunk: Chunk) -> list[dict[str, Any]]:
     """Score one chunk on this node (the body of a Ray task): every record at once."""
-    from semgrasp_env.scoring.worker import configure_logging, remove_logging
-
     _ignore_sigint()
-    aliases = {alias: o for o, (alias, _) in shipment.objects.items()}
-    _, worker = _worker_for(token, job, shipment)
-    route = configure_logging(job.log_path if Path(job.log_path or "").parent.is_dir() else None)
-    try:
-        records = list(worker.run(chunk._replace(object=local_object(chunk.object, shipment))))
-    finally:
-        remove_logging(route)
-    for record in records:  # the names the caller knows
-        record["object"] = aliases.get(record["object"], record["object"])
+    worker = _worker_for(token, job, shipment)
+    shipped = shipment.objects.get(chunk.object)
+    local = chunk if shipped is None else chunk._replace(object=shipped[0])
+    records = list(worker.run(local))
+    for record in records:  # the name the caller knows
+        record["object"] = chunk.object
     return records
-
-
-def local_object(name: str, shipment: Shipment) -> str:
-    """The name of object ``name`` on a node that unpacked ``shipment``."""
-    entry = shipment.objects.get(name)
-    return entry[0] if entry else name
 
 
 class RayPool:
@@ -283,7 +276,6 @@ class RayPool:
         self._limit = max(1, int(limit))
         self.workers = 1
         self._started = False
-        self._warming: list = []
 
     def __enter__(self) -> RayPool:
         import ray
@@ -302,9 +294,11 @@ class RayPool:
             self._started = True
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.workers = max(1, min(self._requested or cpus, self._limit))
-        # Worker processes import the package while the caller checks the objects.
+        # Worker processes import the package while the caller checks the objects (the
+        # tasks run whether or not their results are kept).
         warm = ray.remote(num_cpus=1)(warm_up)
-        self._warming = [warm.remote() for _ in range(self.workers)]
+        for _ in range(self.workers):
+            warm.remote()
         return self
 
     def __exit__(self, *exc) -> None:
@@ -330,29 +324,26 @@ class RayPool:
 
         job = self.job
         shipment = pack(job, [c.object for c in chunks])
-        import uuid
-
         remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(score_chunk)
         token = uuid.uuid4().hex
         job_ref, shipment_ref = ray.put(job), ray.put(shipment)
-        queue = list(enumerate(chunks))
-        running: dict[Any, tuple[int, Chunk]] = {}
+        queue = list(reversed(chunks))  # popped from the end: in plan order
+        running: dict[Any, Chunk] = {}
         try:
             while queue or running:
                 while queue and len(running) < self.workers:
-                    cid, chunk = queue.pop(0)
-                    ref = remote.remote(token, job_ref, shipment_ref, chunk)
-                    running[ref] = (cid, chunk)
+                    chunk = queue.pop()
+                    running[remote.remote(token, job_ref, shipment_ref, chunk)] = chunk
                 if on_idle is not None and not queue and len(running) < self.workers:
                     on_idle()
                     on_idle = None
                 ready, _ = ray.wait(list(running), num_returns=1, timeout=1.0)
                 for ref in ready:
-                    _, chunk = running.pop(ref)
+                    chunk = running.pop(ref)
                     try:
                         records = ray.get(ref)
                     except Exception as exc:  # retries spent, or the task itself failed
-                        why = f"Ray task failed ({type(exc).__name__}: {_first_line(exc)})"
+                        why = f"Ray task failed ({type(exc).__name__}: {_last_line(exc)})"
                         records = [
                             error_record(job, i, chunk.hand, t, f"{why}; rerun to retry it")
                             for i, t in chunk.items
@@ -367,6 +358,7 @@ class RayPool:
                     ray.cancel(ref, force=False)
 
 
-def _first_line(exc: BaseException) -> str:
+def _last_line(exc: BaseException) -> str:
+    """The last line of an exception's text (Ray's errors end with the cause)."""
     lines = str(exc).strip().splitlines()
     return lines[-1][:200] if lines else ""
