@@ -324,14 +324,8 @@ class LiftEnv(gym.Env, EzPickle):
         qpos = ref.qpos.copy()
         qpos[:3] += t
         ref = HandReference(qpos, ref.residual_m)
+        wrist_rot, wrist_pos, goal = _pose_at(scene, qpos, R, t)
         # Reference contacts: hand links within CONTACT_DISTANCE_M of the object.
-        d.qpos[scene.hand_qpos] = qpos
-        d.qpos[scene.object_qpos : scene.object_qpos + 3] = t
-        mujoco.mj_kinematics(m, d)
-        wrist_rot = d.xmat[scene.wrist_body].reshape(3, 3).copy()
-        wrist_pos = d.xpos[scene.wrist_body].copy()
-        # Goal keypoints: the hand's keypoint sites at the reference, in the object frame.
-        goal = (d.site_xpos[scene.keypoint_sites] - t) @ R
         near = np.zeros(len(self.hand.link_bodies))
         fromto = np.zeros(6)
         for g in np.flatnonzero(scene.link_of_geom >= 0):
@@ -345,9 +339,7 @@ class LiftEnv(gym.Env, EzPickle):
         chains = HandChains(self.hand.digits, scene.link_of_geom, scene.hand_qpos,
                             scene.hand_qvel, self.hand.coupled)  # fmt: skip
         press = press_offsets(m, d, chains, scene.object_geoms, self.close_config)
-        joints = m.dof_jntid[scene.hand_qvel]
-        joint_range = np.where(m.jnt_limited[joints, None].astype(bool), m.jnt_range[joints],
-                               [-np.inf, np.inf])  # fmt: skip
+        joint_range = _hand_joint_range(scene)
         open_qpos = preshape_qpos(
             m, d, chains, scene.object_geoms, qpos, self.hand.open_qpos(qpos),
             self.hand.opposing_digits, joint_range, self.close_config,
@@ -587,27 +579,20 @@ class LiftEnv(gym.Env, EzPickle):
         q[:3] += rng.uniform(-rand.reference_wrist_m, rand.reference_wrist_m, 3)
         q[3:6] += rng.uniform(-rand.reference_wrist_rad, rand.reference_wrist_rad, 3)
         q[6:] += rng.uniform(-rand.reference_joint_rad, rand.reference_joint_rad, len(q) - 6)
-        joints = m.jnt_qposadr.tolist()
-        for i, adr in enumerate(scene.hand_qpos[6:], start=6):
-            j = joints.index(int(adr))
-            if m.jnt_limited[j]:
-                q[i] = np.clip(q[i], *m.jnt_range[j])
+        lo, hi = _hand_joint_range(scene)[6:].T
+        q[6:] = np.clip(q[6:], lo, hi)
         for driver, (follower, ratio) in self.hand.coupled.items():
             q[follower] = ratio * q[driver]
         opened = placed.open_qpos.copy()
         opened[:6] = q[:6]
         mujoco.mj_resetData(m, d)
-        d.qpos[scene.hand_qpos] = q
-        d.qpos[scene.object_qpos : scene.object_qpos + 3] = placed.t
-        d.qpos[scene.object_qpos + 3 : scene.object_qpos + 7] = _quat(placed.R)
-        mujoco.mj_kinematics(m, d)
-        goal = (d.site_xpos[scene.keypoint_sites] - placed.t) @ placed.R
+        wrist_rot, wrist_pos, goal = _pose_at(scene, q, placed.R, placed.t)
         return placed._replace(
             reference=HandReference(q, placed.reference.residual_m),
             open_qpos=opened,
             goal_keypoints=goal,
-            wrist_rotation=d.xmat[scene.wrist_body].reshape(3, 3).copy(),
-            wrist_position=d.xpos[scene.wrist_body].copy(),
+            wrist_rotation=wrist_rot,
+            wrist_position=wrist_pos,
         )
 
     def _noisy(self, obs: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -741,6 +726,29 @@ class LiftEnv(gym.Env, EzPickle):
 
     def close(self) -> None:
         self._close_renderer()
+
+
+def _hand_joint_range(scene: LiftScene) -> NDArray[np.float64]:
+    """(len(hand_qpos), 2) ranges of the hand's joints; (-inf, inf) where unlimited."""
+    m = scene.model
+    joints = m.dof_jntid[scene.hand_qvel]
+    limited = m.jnt_limited[joints, None].astype(bool)
+    return np.where(limited, m.jnt_range[joints], [-np.inf, np.inf])
+
+
+def _pose_at(scene: LiftScene, hand_qpos: NDArray, R: NDArray, t: NDArray):
+    """Pose the scene's data (kinematics) with the hand at ``hand_qpos`` and the object at
+    rotation ``R`` and position ``t``; return the wrist body's world rotation (3, 3) and
+    position (3,), and the hand's keypoint sites in the object frame (K, 3): the goal
+    keypoints of a reference pose."""
+    m, d = scene.model, scene.data
+    d.qpos[scene.hand_qpos] = hand_qpos
+    d.qpos[scene.object_qpos : scene.object_qpos + 3] = t
+    d.qpos[scene.object_qpos + 3 : scene.object_qpos + 7] = _quat(R)
+    mujoco.mj_kinematics(m, d)
+    wrist_rot = d.xmat[scene.wrist_body].reshape(3, 3).copy()
+    wrist_pos = d.xpos[scene.wrist_body].copy()
+    return wrist_rot, wrist_pos, (d.site_xpos[scene.keypoint_sites] - t) @ R
 
 
 def _quat(R: NDArray) -> NDArray[np.float64]:
