@@ -88,9 +88,8 @@ def run(args: argparse.Namespace) -> int:
     grasps = loaded.grasps
     from semgrasp_env.envs.hands import retarget_grasps
 
-    config = retarget.RetargetConfig()
-    if args.max_iterations is not None:
-        config = retarget.RetargetConfig(max_iterations=args.max_iterations)
+    overrides = {} if args.max_iterations is None else {"max_iterations": args.max_iterations}
+    config = retarget.RetargetConfig(**overrides)
     start = time.perf_counter()
     fits = retarget_grasps(
         grasps, with_object=args.object, config=config, progress=not args.no_progress
