@@ -15,6 +15,9 @@ import time
 from pathlib import Path
 
 import pytest
+from process_tree import children as _children
+from process_tree import descendants as _descendants
+from process_tree import running as _running
 from scoring_grasps import can_grasps
 
 from semgrasp_env.cli import main
@@ -60,23 +63,6 @@ def procs():
     tracker.cleanup()
 
 
-def _children(pid: int) -> list[int]:
-    kids = []
-    try:
-        for task in Path(f"/proc/{pid}/task").iterdir():
-            kids += [int(k) for k in (task / "children").read_text().split()]
-    except (FileNotFoundError, ProcessLookupError):
-        pass
-    return kids
-
-
-def _descendants(pid: int) -> list[int]:
-    out = []
-    for kid in _children(pid):
-        out += [kid, *_descendants(kid)]
-    return out
-
-
 def _cmdline(pid: int) -> str:
     try:
         return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
@@ -90,14 +76,6 @@ def _workers(pid: int) -> list[int]:
 
 def _tracker(pid: int) -> list[int]:
     return [k for k in _children(pid) if "resource_tracker" in _cmdline(k)]
-
-
-def _running(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError):
-        return False
-    return state not in ("Z", "X")
 
 
 def _wait(condition, timeout: float, what: str, proc: subprocess.Popen | None = None) -> None:

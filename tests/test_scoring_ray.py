@@ -4,6 +4,7 @@ a local Ray instance on this machine only and stop it; they skip without Ray."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from process_tree import descendants, running
 from scoring_grasps import can_grasps
 
 from semgrasp_env import objects
@@ -57,6 +59,7 @@ def _records(out: Path) -> dict:
 def test_pack_and_unpack_carry_objects_and_policies(tmp_path, monkeypatch):
     """A registered object and a mesh path, packed here, load on a node that has neither
     the data folder nor the hull cache, without decomposing; so does a PPO policy."""
+    monkeypatch.setenv("SEMGRASP_ENV_DATA", str(tmp_path / "data"))  # this test's registry
     objects.register_object(_box(tmp_path), "ray_box", progress=False)
     mesh = str(_box(tmp_path, "loose.obj"))
     grasps = [*_on(can_grasps(1), "ray_box"), *_on(can_grasps(1), mesh), *can_grasps(1)]
@@ -90,7 +93,8 @@ def test_pack_and_unpack_carry_objects_and_policies(tmp_path, monkeypatch):
     assert policies.load(model).metadata["hand"] == "mano"
 
 
-def test_ray_scores_as_the_local_pool_does(tmp_path):
+def test_ray_scores_as_the_local_pool_does(tmp_path, monkeypatch):
+    monkeypatch.setenv("SEMGRASP_ENV_DATA", str(tmp_path / "data"))  # this test's registry
     objects.register_object(_box(tmp_path), "ray_box2", progress=False)
     grasps = [*can_grasps(3), *_on(can_grasps(2), "ray_box2")]
     path = save_grasps(tmp_path / "g.json", grasps)
@@ -156,85 +160,27 @@ def test_a_killed_ray_worker_is_retried_and_its_grasps_scored_once(tmp_path):
     assert result["summary"]["n"] == 12
 
 
-def _procs_of(pid: int) -> list[int]:
-    out = []
-    try:
-        for task in Path(f"/proc/{pid}/task").iterdir():
-            for kid in (task / "children").read_text().split():
-                out += [int(kid), *_procs_of(int(kid))]
-    except (FileNotFoundError, ProcessLookupError):
-        pass
-    return out
-
-
-def test_kill9_of_the_driver_resumes(tmp_path):
-    path = save_grasps(tmp_path / "g.json", can_grasps(16))
-    out = tmp_path / "run"
+@contextlib.contextmanager
+def _cli_run(path: Path, out: Path, **popen):
+    """``semgrasp-env score --backend ray`` in a subprocess, once its first result is
+    written: yields (the process, the set of processes under it so far); at the end kills
+    whatever of them is left (what Ray's own clean-up has not stopped yet)."""
     cmd = [sys.executable, "-m", "semgrasp_env", "score", str(path), "--out", str(out),
            "--pictures", "0", "--quiet", "--no-metrics", "--backend", "ray",
            "--workers", "1"]  # fmt: skip
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    family: set[int] = set()
-    try:
-        end = time.monotonic() + 120
-        lines = out / "results.jsonl"
-        while time.monotonic() < end and p.poll() is None:
-            family |= set(_procs_of(p.pid))
-            if lines.exists() and lines.read_text().count("\n") >= 1:
-                break
-            time.sleep(0.05)
-        assert p.poll() is None, p.communicate()[1][-2000:]
-        family |= set(_procs_of(p.pid))
-        os.kill(p.pid, signal.SIGKILL)
-        p.communicate(timeout=30)
-        first = lines.read_text().count("\n")
-        assert 1 <= first < 16
-    finally:
-        if p.poll() is None:
-            p.kill()
-        for pid in family:  # what Ray's own reaper has not stopped yet
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
-    summary = score_grasps(path, out, backend="ray", workers=1, **QUIET)
-    assert summary["n"] == 16 and summary["episodes_run"] == 16 - first
-    assert len(_records(out)) == 16
-
-
-def test_ctrl_c_to_the_process_group_keeps_the_results_and_leaves_no_ray(tmp_path):
-    """The terminal's Ctrl-C reaches the driver and the Ray processes it started: the run
-    exits 130 with what it wrote, without a traceback, and Ray's processes end."""
-    path = save_grasps(tmp_path / "g.json", can_grasps(16))
-    out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "semgrasp_env", "score", str(path), "--out", str(out),
-           "--pictures", "0", "--quiet", "--no-metrics", "--backend", "ray",
-           "--workers", "1"]  # fmt: skip
-    p = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
-    )
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
     family: set[int] = set()
     try:
         lines = out / "results.jsonl"
         end = time.monotonic() + 120
         while time.monotonic() < end and p.poll() is None:
-            family |= set(_procs_of(p.pid))
+            family |= set(descendants(p.pid))
             if lines.exists() and lines.read_text().count("\n") >= 1:
                 break
             time.sleep(0.05)
         assert p.poll() is None, p.communicate()[1][-2000:]
-        family |= set(_procs_of(p.pid))
-        os.killpg(p.pid, signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-        assert p.returncode == 130, err[-2000:]
-        assert "Traceback" not in err, err[-2000:]
-        assert err.strip().splitlines()[-1] == "semgrasp-env score: interrupted"
-        rows = _records(out)
-        assert 1 <= len(rows) < 16 and all(r["status"] == "scored" for r in rows.values())
-        end = time.monotonic() + 20
-        while time.monotonic() < end and any(_alive(pid) for pid in family):
-            time.sleep(0.1)
-        assert not [pid for pid in family if _alive(pid)], "Ray processes outlived the run"
+        family |= set(descendants(p.pid))
+        yield p, family
     finally:
         if p.poll() is None:
             p.kill()
@@ -245,9 +191,33 @@ def test_ctrl_c_to_the_process_group_keeps_the_results_and_leaves_no_ray(tmp_pat
                 pass
 
 
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError):
-        return False
-    return state not in ("Z", "X")
+def test_kill9_of_the_driver_resumes(tmp_path):
+    path = save_grasps(tmp_path / "g.json", can_grasps(16))
+    out = tmp_path / "run"
+    with _cli_run(path, out) as (p, _):
+        os.kill(p.pid, signal.SIGKILL)
+        p.communicate(timeout=30)
+        first = (out / "results.jsonl").read_text().count("\n")
+        assert 1 <= first < 16
+    summary = score_grasps(path, out, backend="ray", workers=1, **QUIET)
+    assert summary["n"] == 16 and summary["episodes_run"] == 16 - first
+    assert len(_records(out)) == 16
+
+
+def test_ctrl_c_to_the_process_group_keeps_the_results_and_leaves_no_ray(tmp_path):
+    """The terminal's Ctrl-C reaches the driver and the Ray processes it started: the run
+    exits 130 with what it wrote, without a traceback, and Ray's processes end."""
+    path = save_grasps(tmp_path / "g.json", can_grasps(16))
+    out = tmp_path / "run"
+    with _cli_run(path, out, start_new_session=True) as (p, family):
+        os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+        assert p.returncode == 130, err[-2000:]
+        assert "Traceback" not in err, err[-2000:]
+        assert err.strip().splitlines()[-1] == "semgrasp-env score: interrupted"
+        rows = _records(out)
+        assert 1 <= len(rows) < 16 and all(r["status"] == "scored" for r in rows.values())
+        end = time.monotonic() + 20
+        while time.monotonic() < end and any(running(pid) for pid in family):
+            time.sleep(0.1)
+        assert not [pid for pid in family if running(pid)], "Ray processes outlived the run"
