@@ -217,3 +217,31 @@ def test_train_checks_the_grasp_files_before_anything_else(tmp_path, capsys):
     assert code == 2 and "training" not in captured.out
     assert "Did you mean the bundled set 'heldout'" in captured.err
     assert not (tmp_path / "run").exists()
+
+
+def test_a_ctrl_c_python_could_not_raise_is_delivered_again(monkeypatch, capsys):
+    """A Ctrl-C landing in a ``__del__`` (or an import-lock callback) is not printed as
+    "Exception ignored ... KeyboardInterrupt" and lost: the command ends interrupted."""
+    import signal
+    import sys
+    import time
+
+    import semgrasp_env.cli.objects as objects_cli
+
+    class Interrupted:
+        def __del__(self):
+            raise KeyboardInterrupt
+
+    def run(args):
+        Interrupted()  # dropped at once: its KeyboardInterrupt is unraisable
+        time.sleep(5.0)  # the re-delivered SIGINT ends this (50 ms later)
+        return 0
+
+    monkeypatch.setattr(objects_cli, "_list", run)
+    before = sys.unraisablehook
+    assert main(["objects", "list"]) == 130
+    err = capsys.readouterr().err
+    assert "Exception ignored" not in err and "KeyboardInterrupt" not in err
+    assert err.strip() == "semgrasp-env objects: interrupted"
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # main ignores it after one
+    assert sys.unraisablehook is before  # put back

@@ -61,6 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = _interrupt_again(previous_hook)
     try:
         return int(args.run(args))
     except SemGraspError as exc:
@@ -75,6 +77,36 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         print(f"semgrasp-env {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        sys.unraisablehook = previous_hook
+
+
+def _interrupt_again(previous):
+    """An unraisable hook for a command's run: a Ctrl-C that lands where Python cannot
+    raise it (a weakref callback of the import system, a ``__del__``) is not printed as
+    "Exception ignored ... KeyboardInterrupt" and lost, but delivered again, to be raised
+    where the command handles it; anything else goes to ``previous``."""
+    import _thread
+    import threading
+
+    def deliver() -> None:
+        # Raised in the main thread at its next bytecode, which must not be this hook's
+        # (an exception there is unraisable too): hence from another thread, a moment
+        # later. Nothing happens if SIGINT is ignored by then (the command ended).
+        threading.Event().wait(_REDELIVER_S)
+        _thread.interrupt_main(signal.SIGINT)
+
+    def hook(unraisable) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            threading.Thread(target=deliver, name="semgrasp-ctrl-c", daemon=True).start()
+            return
+        previous(unraisable)
+
+    return hook
+
+
+#: How long after an unraisable Ctrl-C it is delivered again (s).
+_REDELIVER_S = 0.05
 
 
 def _one_line(exc: BaseException) -> str:
