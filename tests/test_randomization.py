@@ -168,3 +168,53 @@ def test_a_lighter_object_stays_stable():
         )
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_the_yaw_turns_object_and_hand_together(env_id):
+    """A yawed episode is the plain one turned about the vertical through the object: the
+    wrist's world pose at the reference and the object's rotation turn by the drawn yaw,
+    the hand's pose relative to the object (the goal keypoints) does not change."""
+    env = gym.make(env_id, randomization=DomainRandomization(yaw_rad=np.pi)).unwrapped
+    try:
+        plain = env.placement(0)
+        yaws = []
+        for seed in range(3):  # what reset draws: the object's world rotation turns
+            env.reset(seed=seed, options={"grasp_index": 0})
+            Rd = env.data.xmat[env._scene.object_body].reshape(3, 3) @ plain.R.T
+            np.testing.assert_allclose(Rd[2], [0, 0, 1], atol=1e-9)
+            yaws.append(np.arctan2(Rd[1, 0], Rd[0, 0]))
+        yawed = env._yawed(plain, 0.7)
+        Rz = yawed.R @ plain.R.T
+        np.testing.assert_allclose(np.arctan2(Rz[1, 0], Rz[0, 0]), 0.7, atol=1e-12)
+        np.testing.assert_allclose(Rz[2], [0, 0, 1], atol=1e-12)
+        np.testing.assert_allclose(yawed.wrist_rotation, Rz @ plain.wrist_rotation, atol=1e-9)
+        np.testing.assert_allclose(
+            yawed.wrist_position, plain.t + Rz @ (plain.wrist_position - plain.t), atol=1e-9
+        )
+        np.testing.assert_array_equal(yawed.reference.qpos[6:], plain.reference.qpos[6:])
+        np.testing.assert_array_equal(yawed.open_qpos[6:], plain.open_qpos[6:])
+        assert len(set(np.round(yaws, 6))) == 3
+    finally:
+        env.close()
+
+
+def test_the_yaw_leaves_the_lift_as_it_was():
+    """The physics is invariant under the yaw (a plane table, vertical gravity): the
+    scripted lift of a yawed grasp lifts as the plain one does, to rounding."""
+    plain = gym.make(IDS[0]).unwrapped
+    yawed = gym.make(IDS[0], randomization=DomainRandomization(yaw_rad=np.pi)).unwrapped
+    try:
+        outcomes = []
+        for env in (plain, yawed):
+            obs, _ = env.reset(seed=3, options={"grasp_index": 2})
+            ctrl = ScriptedGrasp(env)
+            terminated = truncated = False
+            while not (terminated or truncated):
+                obs, _, terminated, truncated, info = env.step(ctrl.predict(obs)[0])
+            outcomes.append((info["is_success"], env._max_slide, env._lift))
+        assert outcomes[0][0] == outcomes[1][0]
+        np.testing.assert_allclose(outcomes[0][1:], outcomes[1][1:], atol=2e-3)
+    finally:
+        plain.close()
+        yawed.close()

@@ -20,7 +20,17 @@ import sys
 from collections.abc import Sequence
 
 from semgrasp_env import __version__
-from semgrasp_env.cli import annotate, demo, imports, objects, retarget, score, synthesize, train
+from semgrasp_env.cli import (
+    annotate,
+    dataset,
+    demo,
+    imports,
+    objects,
+    retarget,
+    score,
+    synthesize,
+    train,
+)
 from semgrasp_env.errors import SemGraspError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "main"]
@@ -31,7 +41,7 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 # One module per subcommand; add new ones here.
-_SUBCOMMANDS = (demo, objects, imports, retarget, score, synthesize, annotate, train)
+_SUBCOMMANDS = (demo, objects, imports, retarget, score, synthesize, annotate, dataset, train)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -57,6 +57,7 @@ from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.grasp_io import load_grasps
 from semgrasp_env.mano.kinematics import palm_normal
 from semgrasp_env.paths import asset_path
+from semgrasp_env.shadow.frames import euler_xyz_to_matrix, wrist_qpos
 
 __all__ = ["CLEARANCE_M", "CONTACT_DISTANCE_M", "LiftEnv", "Placement", "ReleaseState"]
 
@@ -368,6 +369,8 @@ class LiftEnv(gym.Env, EzPickle):
         if rand is not None:
             if rand.changes_physics:
                 self._draw_physics(rand)
+            if rand.yaw_rad:
+                placed = self._yawed(placed, self.np_random.uniform(-rand.yaw_rad, rand.yaw_rad))
             if rand.perturbs_reference:
                 placed = self._perturbed(placed, rand)
         R, t, ref, near = placed.R, placed.t, placed.reference, placed.reference_contacts
@@ -567,6 +570,33 @@ class LiftEnv(gym.Env, EzPickle):
         # set their softness) follow the new mass; stale, a lighter object can blow up.
         mujoco.mj_setConst(m, scene.data)
         m.site_sameframe[scene.goal_sites] = 0  # they move each reset (see build_scene)
+
+    def _yawed(self, placed: Placement, yaw: float) -> Placement:
+        """``placed`` with object and hand turned by ``yaw`` (rad) about the vertical through
+        the object's origin: the object's rotation, the wrist of the reference and of the
+        open hand, and the wrist target. The finger joints, press, goal keypoints (object
+        frame) and reference contacts do not change."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        t, R = placed.t, Rz @ placed.R
+        # Both hands' wrists: slides along the world axes, then hinges X, Y, Z (intrinsic
+        # Euler angles); the wrist body sits at the slides plus an offset that turns with
+        # the hinges, found by posing the turned hinges at zero slides.
+        ref = placed.reference.qpos.copy()
+        ref[3:6] = wrist_qpos(Rz @ euler_xyz_to_matrix(ref[3:6]), np.zeros(3))[3:6]
+        ref[:3] = 0.0
+        offset = _pose_at(self._scene, ref, R, t)[1]
+        ref[:3] = t + Rz @ (placed.wrist_position - t) - offset
+        wrist_rot, wrist_pos, _ = _pose_at(self._scene, ref, R, t)
+        opened = placed.open_qpos.copy()
+        opened[:6] = ref[:6]
+        return placed._replace(
+            R=R,
+            reference=HandReference(ref, placed.reference.residual_m),
+            open_qpos=opened,
+            wrist_rotation=wrist_rot,
+            wrist_position=wrist_pos,
+        )
 
     def _perturbed(self, placed: Placement, rand: DomainRandomization) -> Placement:
         """``placed`` with its reference moved (see ``DomainRandomization``): the wrist,

@@ -10,6 +10,10 @@ draws, at every ``reset`` and from the environment's own seeded generator
   goal the policy sees, the scripted plan and the formation error follow the perturbed
   reference; the object does not move (D-Grasp perturbs its references the same way:
   wrist +-2 cm, joints +-0.05 rad);
+- the yaw of the grasp pair: object and reference hand turned together about the vertical
+  through the object's origin by an angle uniform in +-``yaw_rad``. The physics is the same
+  (the table is a plane, gravity vertical); what the policy sees and the wrist's hinge
+  angles are not, so a policy learns the grasp, not its heading;
 - the start pose: the wrist starts up to +-``start_wrist_m`` per axis off the approach's
   first target (the servos bring it back);
 - the physics: the hand's sliding friction, the object's mass (with its inertia: the same
@@ -20,9 +24,6 @@ draws, at every ``reset`` and from the environment's own seeded generator
 - noise: Gaussian noise of standard deviation ``observation_noise`` on every observation
   entry except the contact flags, the phase, its progress and the time; ``action_noise``
   on every action entry (action units, before the clip to [-1, 1]).
-
-What it does not do: a random yaw of the grasp pair (the scene is invariant under a yaw of
-the table about the vertical but for rounding; the observation is not).
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ class DomainRandomization:
     """What a lift environment draws at each reset (see the module docstring).
 
     Attributes:
+        yaw_rad: Yaw of the grasp pair about the vertical, +- (rad; at most pi).
         reference_wrist_m: Wrist translation of the reference, +- per axis (m).
         reference_wrist_rad: Wrist hinge angles of the reference, +- each (rad).
         reference_joint_rad: Finger joints of the reference, +- each (rad).
@@ -59,6 +61,7 @@ class DomainRandomization:
         action_noise: Standard deviation of Gaussian action noise (action units).
     """
 
+    yaw_rad: float = 0.0
     reference_wrist_m: float = 0.0
     reference_wrist_rad: float = 0.0
     reference_joint_rad: float = 0.0
@@ -71,6 +74,7 @@ class DomainRandomization:
 
     def __post_init__(self) -> None:
         limits = {
+            "yaw_rad": math.pi,
             "reference_wrist_m": 0.05,
             "reference_wrist_rad": 0.5,
             "reference_joint_rad": 0.5,
