@@ -23,9 +23,11 @@ from semgrasp_env.policies.evaluation import (
     Comparison,
     EvalResult,
     GraspOutcome,
+    PairedTest,
     compare,
     evaluate,
     format_comparison,
+    mcnemar,
 )
 from semgrasp_env.policies.hyperparams import DEFAULT_CONFIG, Hyperparams, read_hyperparams
 from semgrasp_env.policies.loading import SHIPPED, LoadedPolicy, load
@@ -42,6 +44,7 @@ __all__ = [
     "GraspOutcome",
     "Hyperparams",
     "LoadedPolicy",
+    "PairedTest",
     "PolicyFileError",
     "TrainResult",
     "compare",
@@ -51,6 +54,7 @@ __all__ = [
     "load",
     "make_env",
     "make_vec_env",
+    "mcnemar",
     "read_hyperparams",
     "train",
 ]

@@ -3,7 +3,8 @@
 :func:`evaluate` runs one deterministic episode per grasp (``options={"grasp_index": i}``)
 and returns an :class:`EvalResult`; :func:`compare` does it for a policy and for
 :class:`~semgrasp_env.controllers.ScriptedGrasp` on the same grasps and env settings;
-:func:`format_comparison` prints the table.
+:func:`format_comparison` prints the table; :func:`mcnemar` tests whether two policies' paired
+verdicts on the same grasps differ (McNemar's exact test).
 """
 
 from __future__ import annotations
@@ -19,7 +20,16 @@ from semgrasp_env.policies.errors import ConfigError
 
 from semgrasp_env.grasp import ReferenceGrasp
 
-__all__ = ["Comparison", "EvalResult", "GraspOutcome", "compare", "evaluate", "format_comparison"]
+__all__ = [
+    "Comparison",
+    "EvalResult",
+    "GraspOutcome",
+    "PairedTest",
+    "compare",
+    "evaluate",
+    "format_comparison",
+    "mcnemar",
+]
 
 
 class GraspOutcome(NamedTuple):
@@ -100,6 +110,50 @@ class Comparison(NamedTuple):
     def margin(self) -> float:
         """Policy minus scripted success rate (fraction)."""
         return self.policy.success_rate - self.scripted.success_rate
+
+
+class PairedTest(NamedTuple):
+    """McNemar's exact test of two evaluations on the same grasps (see :func:`mcnemar`).
+
+    Attributes:
+        n: Grasps compared.
+        only_a: Grasps only the first lifts.
+        only_b: Grasps only the second lifts.
+        p_value: Two-sided exact p-value (binomial, 1/2, over the discordant pairs).
+    """
+
+    n: int
+    only_a: int
+    only_b: int
+    p_value: float
+
+    @property
+    def margin(self) -> float:
+        """First minus second success rate (fraction)."""
+        return (self.only_a - self.only_b) / self.n if self.n else float("nan")
+
+
+def mcnemar(a: EvalResult, b: EvalResult) -> PairedTest:
+    """McNemar's exact test: do ``a`` and ``b`` lift different shares of the same grasps?
+
+    Pairs the outcomes by grasp id; the p-value is the two-sided binomial probability of a
+    split of the discordant grasps at least as uneven as the one seen.
+
+    Raises:
+        ConfigError: The two evaluations are not of the same grasps.
+    """
+    first = {o.id: o.success for o in a.outcomes}
+    second = {o.id: o.success for o in b.outcomes}
+    if first.keys() != second.keys() or len(first) != a.n:
+        raise ConfigError(
+            f"mcnemar needs two evaluations of the same grasps; {a.policy!r} has {a.n}, "
+            f"{b.policy!r} {b.n}, {len(first.keys() & second.keys())} in common"
+        )
+    only_a = sum(first[k] and not second[k] for k in first)
+    only_b = sum(second[k] and not first[k] for k in first)
+    m = only_a + only_b
+    tail = sum(math.comb(m, k) for k in range(min(only_a, only_b) + 1)) / 2.0**m if m else 1.0
+    return PairedTest(len(first), only_a, only_b, min(1.0, 2.0 * tail))
 
 
 def evaluate(

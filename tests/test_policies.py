@@ -446,3 +446,30 @@ def test_randomised_training_keeps_the_evaluations_plain(tmp_path, monkeypatch):
     assert policies.load(out).env_kwargs == {}
     with pytest.raises(ConfigError, match="randomization must be"):
         policies.train("mano", GRASPS, tmp_path / "bad", timesteps=8, randomization={"a": 1})
+
+
+def _result(label, wins):
+    from semgrasp_env.policies.evaluation import EvalResult, GraspOutcome
+
+    outcomes = tuple(
+        GraspOutcome(f"g{i}", "box", bool(w), None if w else "dropped", 0.1, 0.0, 0.0, 150)
+        for i, w in enumerate(wins)
+    )
+    return EvalResult(label, "mano", outcomes, 0.0)
+
+
+def test_mcnemar_counts_discordant_pairs_and_gives_the_exact_p_value():
+    from math import comb
+
+    a = _result("ppo", [1] * 12 + [0] * 3 + [1] * 5)
+    b = _result("scripted", [0] * 12 + [1] * 3 + [1] * 5)
+    test = policies.mcnemar(a, b)
+    assert (test.n, test.only_a, test.only_b) == (20, 12, 3)
+    expected = 2 * sum(comb(15, k) for k in range(4)) / 2**15
+    assert test.p_value == pytest.approx(expected)
+    assert 0.03 < test.p_value < 0.04
+    assert test.margin == pytest.approx(9 / 20)
+    assert policies.mcnemar(b, a).p_value == pytest.approx(test.p_value)
+    assert policies.mcnemar(a, a).p_value == 1.0
+    with pytest.raises(policies.ConfigError, match="same grasps"):
+        policies.mcnemar(a, _result("other", [1] * 19))
