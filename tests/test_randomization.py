@@ -201,19 +201,22 @@ def test_the_yaw_turns_object_and_hand_together(env_id):
 
 def test_the_yaw_leaves_the_lift_as_it_was():
     """The physics is invariant under the yaw (a plane table, vertical gravity): the
-    scripted lift of a yawed grasp lifts as the plain one does, to rounding."""
+    scripted lift of a yawed grasp lifts as the plain one does, to rounding. So is the
+    observation (it is in the wrist frame): the yaw shows only in world-frame actions."""
     plain = gym.make(IDS[0]).unwrapped
     yawed = gym.make(IDS[0], randomization=DomainRandomization(yaw_rad=np.pi)).unwrapped
     try:
-        outcomes = []
+        outcomes, first = [], []
         for env in (plain, yawed):
             obs, _ = env.reset(seed=3, options={"grasp_index": 2})
+            first.append(obs)
             ctrl = ScriptedGrasp(env)
             terminated = truncated = False
             while not (terminated or truncated):
                 obs, _, terminated, truncated, info = env.step(ctrl.predict(obs)[0])
             outcomes.append((info["is_success"], env._max_slide, env._lift))
         assert outcomes[0][0] == outcomes[1][0]
+        np.testing.assert_allclose(first[0], first[1], atol=1e-6)
         np.testing.assert_allclose(outcomes[0][1:], outcomes[1][1:], atol=2e-3)
     finally:
         plain.close()

@@ -12,8 +12,10 @@ draws, at every ``reset`` and from the environment's own seeded generator
   wrist +-2 cm, joints +-0.05 rad);
 - the yaw of the grasp pair: object and reference hand turned together about the vertical
   through the object's origin by an angle uniform in +-``yaw_rad``. The physics is the same
-  (the table is a plane, gravity vertical); what the policy sees and the wrist's hinge
-  angles are not, so a policy learns the grasp, not its heading;
+  (the table is a plane, gravity vertical) and so is the observation (wrist frame); the
+  wrist's hinge angles and the world-frame wrist actions are not. A policy therefore cannot
+  see the yaw, and its wrist residuals (world axes) mean something else under each one:
+  the yaw blurs them rather than teaching an invariance (off in ``dgrasp()``);
 - the start pose: the wrist starts up to +-``start_wrist_m`` per axis off the approach's
   first target (the servos bring it back);
 - the physics: the hand's sliding friction, the object's mass (with its inertia: the same
