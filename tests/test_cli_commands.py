@@ -18,7 +18,7 @@ from semgrasp_env.objects import object_names
 from semgrasp_env.paths import BUNDLED_GRASP_SETS, asset_path, grasp_file
 
 # The score subcommand belongs to the scoring CLI (semgrasp_env/cli/score.py).
-MINE = ("demo", "objects", "retarget", "synthesize", "annotate", "train")
+MINE = ("demo", "objects", "retarget", "synthesize", "annotate", "dataset", "train")
 
 
 # -- grasp files by name ---------------------------------------------------------------
@@ -138,7 +138,7 @@ def test_progress_flag_is_spelt_one_way():
     import argparse
 
     parsers = dict(_subparsers(build_parser()))
-    for name in ("retarget", "synthesize", "annotate", "train", "demo", "objects add"):
+    for name in ("retarget", "synthesize", "annotate", "train", "demo", "objects add", "dataset"):
         actions = {f: a for a in parsers[name]._actions for f in a.option_strings}
         assert actions["--no-progress"].dest == actions["--quiet"].dest == "no_progress", name
         assert actions["--quiet"].help == argparse.SUPPRESS
@@ -245,3 +245,11 @@ def test_a_ctrl_c_python_could_not_raise_is_delivered_again(monkeypatch, capsys)
     assert err.strip() == "semgrasp-env objects: interrupted"
     signal.signal(signal.SIGINT, signal.default_int_handler)  # main ignores it after one
     assert sys.unraisablehook is before  # put back
+
+
+def test_dataset_refuses_half_a_dexycb_source_and_bad_counts(tmp_path, capsys):
+    assert main(["dataset", str(tmp_path / "d"), "--dexycb", "labels.pkl", "--no-progress"]) == 2
+    assert "--dexycb and --meshes go together" in capsys.readouterr().err
+    assert main(["dataset", str(tmp_path / "d"), "--per-object", "0", "--no-progress"]) == 2
+    assert "--per-object must be at least 1" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()  # nothing was made

@@ -50,8 +50,17 @@ def register(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from semgrasp_env.errors import SemGraspError
     from semgrasp_env.policies.dataset import DatasetConfig, build_dataset
 
+    for flag, value, lowest in (("--train-objects", args.train_objects, 1),
+                                ("--val-objects", args.val_objects, 0),
+                                ("--test-objects", args.test_objects, 0),
+                                ("--per-object", args.per_object, 1)):  # fmt: skip
+        if value < lowest:
+            raise SemGraspError(f"{flag} must be at least {lowest}, got {value}")
+    if (args.dexycb is None) != (args.meshes is None):
+        raise SemGraspError("--dexycb and --meshes go together: give both, or neither")
     config = DatasetConfig(
         seed=args.seed,
         train_objects=args.train_objects,
