@@ -23,7 +23,8 @@ the scripted controller with McNemar's exact p-value on the paired verdicts; the
 within 5 points of the scripted rate; <= 10 M training steps).
 
     .venv/bin/python benchmarks/policy_eval.py --dataset DIR --mano RUN [RUN ...] \\
-        [--shadow RUN ...] [--workers 2] [--no-variants] [--no-broken] [--png curve.png]
+        [--shadow RUN ...] [--workers 2] [--no-variants] [--no-broken] [--png curve.png] \\
+        [--json verdicts.json]
 
 Without a run for a hand, only the scripted figures are printed for it. The objects the
 data set names must be registered (``semgrasp-env dataset`` registers them;
@@ -173,6 +174,9 @@ def main() -> int:
     parser.add_argument("--no-broken", action="store_true", help="skip the broken copies")
     parser.add_argument("--limit", type=int, default=None, help="first N references per split")
     parser.add_argument("--png", type=Path, default=None, help="learning curves of the runs")
+    parser.add_argument(
+        "--json", type=Path, default=None, help="write every verdict: {hand: {row: {id: bool}}}"
+    )
     args = parser.parse_args()
     test_file, val_file = args.dataset / "test.npz", args.dataset / "val.npz"
     for f in (test_file, val_file):
@@ -189,6 +193,7 @@ def main() -> int:
         f"({', '.join(f'{p} {len(v)}' for p, v in parts.items())}); validation {len(val)}"
     )
 
+    verdicts: dict[str, dict[str, dict[str, bool]]] = {}
     for hand in args.hands.split(","):
         runs = list(getattr(args, hand))
         test_sha = hashlib.sha256(test_file.read_bytes()).hexdigest()
@@ -217,6 +222,10 @@ def main() -> int:
         start = time.perf_counter()
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
             results = {key: ok for key, ok, _ in pool.map(_job, jobs)}
+        verdicts[hand] = results
+        if args.json is not None:  # written per hand: a later failure loses nothing
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(verdicts, indent=1))
         print(f"\n== {hand}: {len(jobs)} evaluations in {time.perf_counter() - start:.0f} s")
         header = f"{'':34s}" + "".join(f"{p:>18s}" for p in [*names, "all"])
         print(header)
