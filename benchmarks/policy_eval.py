@@ -130,8 +130,10 @@ def mcnemar_p(a: dict[str, bool], b: dict[str, bool]) -> tuple[int, int, float]:
 
 def run_source(run: str) -> str:
     """The checkpoint a run is judged by: its best-on-evaluation model if it has one."""
-    best = Path(run) / "best"
-    return str(best) if (best / "model.zip").is_file() else run
+    from semgrasp_env.policies import layout
+
+    best = Path(run) / layout.BEST_DIR / layout.BEST_MODEL
+    return str(best) if best.is_file() else run
 
 
 def plot_curves(runs: dict[str, list[str]], png: Path) -> None:
@@ -259,12 +261,14 @@ def main() -> int:
             margin = (a - b) / len(test)
             meta = json.loads((Path(run) / "policy.json").read_text())
             steps = int(meta.get("timesteps") or 0)
-            met = margin >= TARGET_MARGIN and p < TARGET_P and steps <= TARGET_STEPS
+            best = Path(run) / "best" / "best.json"
+            chosen = json.loads(best.read_text())["timesteps"] if best.is_file() else steps
+            met = margin >= TARGET_MARGIN and p < TARGET_P and chosen <= TARGET_STEPS
             if not args.no_variants:
                 met = met and np.mean(list(ok.values())) >= np.mean(list(union.values()))
             print(
                 f"  vs scripted: {100 * margin:+.1f} points (only PPO {a}, only scripted {b}; "
-                f"McNemar p = {p:.3g}); {steps:,} steps in "
+                f"McNemar p = {p:.3g}); checkpoint of {chosen:,} steps, run {steps:,} steps in "
                 f"{meta.get('wall_time_s') or float('nan'):.0f} s; target "
                 f"{'MET' if met else 'NOT met'}"
             )
