@@ -3,12 +3,16 @@
 #   python -m rl_zoo3.train --algo ppo --gym-packages semgrasp_env \
 #       --env SemGrasp/ShadowLift-v1 -conf policies/configs/ppo.yml
 # Episodes are 150 steps (3 s at 50 Hz); actions are residuals on the scripted targets.
-# Values: see the README's "Training policies" section for the pilots behind them: 4 envs
-# in a DummyVecEnv measured fastest on 2 cores; lr 3e-4 with 5 epochs of 512-sample
-# minibatches learned fastest of the three settings piloted (approx_kl ~0.27; 10 epochs
-# of 256 gave approx_kl 1-50 on the 51-D MANO action, lr 1e-4 learned slowest);
-# log_std_init -2 (std 0.14 of the [-1, 1] residual): with -1 (std 0.37) exploration noise
-# broke grasps (training-rollout success ~10 % against 44-50 % deterministic); -2 gave 30 %.
+# Values: see docs/policies.md ("Training policies", "PPO on the data set") for the runs
+# behind them: 4 envs in a DummyVecEnv measured fastest on 2 cores; 5 epochs of 512-sample
+# minibatches. lr 1e-4 with target_kl 0.03: in -v1 the former lr 3e-4 made updates too
+# large for the 51-D MANO action (DexYCB training labels + the bundled train set, with
+# randomisation: approx_kl 1-25, clip fraction 0.7-0.8; validation success fell from 58.6
+# to 17.2 % by 300k steps); with these, approx_kl stays 0.04-0.05 on the 1,352 references
+# of `semgrasp-env dataset` (early stop after one or two epochs).
+# log_std_init -3 (std 0.05 of the [-1, 1] residual): with -2 (std 0.14) exploration
+# noise broke grasps (training-rollout success ~0.41 against ~0.61 with -3; validation
+# 76.6 against 78.6 % at 700k steps); with -1 (std 0.37) ~10 %.
 # env_wrapper: actions are residuals on the scripted baseline (ScriptedGrasp: the env's
 # approach, close, press and lift), so training starts from the baseline's success
 # instead of from a hand that only touches the object; policies.load adds it back.
@@ -24,12 +28,13 @@ SemGrasp/MANOLift-v1: &lift-defaults
   n_epochs: 5
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: !!float 3e-4
+  learning_rate: !!float 1e-4
+  target_kl: 0.03
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  policy_kwargs: "dict(log_std_init=-3.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
 
 SemGrasp/ShadowLift-v1:
   <<: *lift-defaults
