@@ -44,6 +44,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from semgrasp_env.policies import layout
 
 from semgrasp_env import load_grasps
 from semgrasp_env.mano.kinematics import palm_normal
@@ -130,8 +131,6 @@ def mcnemar_p(a: dict[str, bool], b: dict[str, bool]) -> tuple[int, int, float]:
 
 def run_source(run: str) -> str:
     """The checkpoint a run is judged by: its best-on-evaluation model if it has one."""
-    from semgrasp_env.policies import layout
-
     best = Path(run) / layout.BEST_DIR / layout.BEST_MODEL
     return str(best) if best.is_file() else run
 
@@ -261,8 +260,12 @@ def main() -> int:
             margin = (a - b) / len(test)
             meta = json.loads((Path(run) / "policy.json").read_text())
             steps = int(meta.get("timesteps") or 0)
-            best = Path(run) / "best" / "best.json"
-            chosen = json.loads(best.read_text())["timesteps"] if best.is_file() else steps
+            source = run_source(run)  # the model evaluated above
+            chosen = (
+                steps
+                if source == run
+                else json.loads((Path(source).parent / layout.BEST_RECORD).read_text())["timesteps"]
+            )
             met = margin >= TARGET_MARGIN and p < TARGET_P and chosen <= TARGET_STEPS
             if not args.no_variants:
                 met = met and np.mean(list(ok.values())) >= np.mean(list(union.values()))

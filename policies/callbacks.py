@@ -85,7 +85,7 @@ class SaveBestBySuccess(BaseCallback):
         super().__init__()
         self.folder = Path(folder)
         self.best: tuple[float, float] = (-np.inf, -np.inf)
-        record = self.folder / "best.json"
+        record = self.folder / layout.BEST_RECORD
         if record.is_file():  # resumed run: keep the bar the earlier part set
             data = json.loads(record.read_text())
             self.best = (float(data["success_rate"]), float(data["mean_reward"]))
@@ -102,7 +102,7 @@ class SaveBestBySuccess(BaseCallback):
             vec_normalize = self.model.get_vec_normalize_env()
             if vec_normalize is not None:
                 vec_normalize.save(str(self.folder / layout.VECNORMALIZE))
-            (self.folder / "best.json").write_text(
+            (self.folder / layout.BEST_RECORD).write_text(
                 json.dumps(
                     {
                         "timesteps": int(self.num_timesteps),

@@ -27,6 +27,8 @@ from pathlib import Path
 
 __all__ = [
     "BEST_DIR",
+    "BEST_MODEL",
+    "BEST_RECORD",
     "CHECKPOINT_DIR",
     "CHECKPOINT_PREFIX",
     "CONFIG",
@@ -50,6 +52,7 @@ METADATA = "policy.json"
 CONFIG = "config.yml"
 BEST_DIR = "best"
 BEST_MODEL = "best_model.zip"
+BEST_RECORD = "best.json"
 CHECKPOINT_DIR = "checkpoints"
 CHECKPOINT_PREFIX = "rl_model"
 EVAL_DIR = "eval"

@@ -78,7 +78,7 @@ def ship(
     if evaluations.is_file():
         shutil.copyfile(evaluations, dest / layout.EVALUATIONS)
     if best:
-        record = json.loads((run / layout.BEST_DIR / "best.json").read_text())
+        record = json.loads((run / layout.BEST_DIR / layout.BEST_RECORD).read_text())
         meta["shipped_model"] = {"file": "best", **record}
     else:
         meta["shipped_model"] = {"file": "final", "timesteps": meta.get("timesteps")}

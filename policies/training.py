@@ -389,7 +389,7 @@ def _save_checkpoint(model, out: Path, wall_time_s: float) -> None:
 
 
 def _best_success(out: Path) -> float | None:
-    record = out / layout.BEST_DIR / "best.json"
+    record = out / layout.BEST_DIR / layout.BEST_RECORD
     return float(_read_json(record)["success_rate"]) if record.is_file() else None
 
 
