@@ -4,6 +4,8 @@
   ``predict(obs, deterministic=True)`` applying the saved VecNormalize statistics.
 - :func:`train`: PPO (stable-baselines3) on a hand's lift env (``semgrasp-env train``).
 - :func:`evaluate` / :func:`compare`: success rate on a grasp set, next to ScriptedGrasp.
+- :func:`distil` -> a :class:`VariantSelector` (``semgrasp-env distil``): search-then-distil,
+  a network that picks one scripted variant per episode (:mod:`~policies.selector`).
 - :func:`read_hyperparams`: the rl-zoo3-format YAML in ``policies/configs/ppo.yml``.
 
 Heavy imports (torch, stable-baselines3) happen when these are called, not on import.
@@ -31,6 +33,7 @@ from semgrasp_env.policies.evaluation import (
 )
 from semgrasp_env.policies.hyperparams import DEFAULT_CONFIG, Hyperparams, read_hyperparams
 from semgrasp_env.policies.loading import SHIPPED, LoadedPolicy, load
+from semgrasp_env.policies.selector import VariantSelector, distil
 from semgrasp_env.policies.training import TrainResult, train
 
 __all__ = [
@@ -47,7 +50,9 @@ __all__ = [
     "PairedTest",
     "PolicyFileError",
     "TrainResult",
+    "VariantSelector",
     "compare",
+    "distil",
     "env_id",
     "evaluate",
     "format_comparison",

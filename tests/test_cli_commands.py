@@ -18,7 +18,7 @@ from semgrasp_env.objects import object_names
 from semgrasp_env.paths import BUNDLED_GRASP_SETS, asset_path, grasp_file
 
 # The score subcommand belongs to the scoring CLI (semgrasp_env/cli/score.py).
-MINE = ("demo", "objects", "retarget", "synthesize", "annotate", "dataset", "train")
+MINE = ("demo", "objects", "retarget", "synthesize", "annotate", "dataset", "train", "distil")
 
 
 # -- grasp files by name ---------------------------------------------------------------

@@ -24,6 +24,7 @@ from semgrasp_env.cli import (
     annotate,
     dataset,
     demo,
+    distil,
     imports,
     objects,
     retarget,
@@ -41,7 +42,18 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 # One module per subcommand; add new ones here.
-_SUBCOMMANDS = (demo, objects, imports, retarget, score, synthesize, annotate, dataset, train)
+_SUBCOMMANDS = (
+    demo,
+    objects,
+    imports,
+    retarget,
+    score,
+    synthesize,
+    annotate,
+    dataset,
+    train,
+    distil,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

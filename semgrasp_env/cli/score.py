@@ -50,8 +50,8 @@ def register(subparsers) -> None:
         default="scripted",
         metavar="{scripted,mano,shadow,trained,PATH}",
         help="scripted controller (default), a shipped PPO policy (mano, shadow; trained: "
-        "each hand's own), or the path of a stable-baselines3 PPO .zip (vecnormalize.pkl "
-        "beside it is used)",
+        "each hand's own), the path of a stable-baselines3 PPO .zip (vecnormalize.pkl "
+        "beside it is used), or a variant selector .pt (semgrasp-env distil)",
     )
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument(

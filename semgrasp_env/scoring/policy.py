@@ -9,7 +9,9 @@
 - ``trained``: the shipped policy of each hand scored (handy with ``--hand both``);
 - a path: a stable-baselines3 PPO ``.zip`` (or a folder holding one), with the
   ``vecnormalize.pkl`` observation statistics beside it when it was trained with
-  ``VecNormalize``.
+  ``VecNormalize``;
+- a ``.pt`` file: a variant selector (:mod:`semgrasp_env.policies.selector`,
+  ``semgrasp-env distil``), which picks one scripted variant per episode.
 
 :func:`resolve_policy` checks the choice up front (in the main process, so a bad choice
 fails before any work); :func:`load_policy` builds the controller for one environment
@@ -63,8 +65,8 @@ class PolicySource(NamedTuple):
     """A resolved policy choice for one hand.
 
     Attributes:
-        kind: "scripted" or "sb3".
-        model: The model ``.zip`` (None for scripted).
+        kind: "scripted", "sb3" or "selector".
+        model: The model ``.zip`` or selector ``.pt`` (None for scripted).
         vecnormalize: The observation statistics beside it, or None.
     """
 
@@ -97,8 +99,13 @@ def _from_path(path: Path, what: str) -> PolicySource:
             path = zips[0]
     if not path.is_file():
         raise AssetError(f"{what}: {path} not found; pass a stable-baselines3 PPO .zip")
+    if path.suffix == ".pt":
+        return PolicySource("selector", path)
     if path.suffix != ".zip":
-        raise AssetError(f"{what}: {path} is not a .zip; pass a stable-baselines3 PPO .zip")
+        raise AssetError(
+            f"{what}: {path} is not a .zip; pass a stable-baselines3 PPO .zip or a variant "
+            "selector .pt"
+        )
     stats = path.parent / VECNORMALIZE_NAME
     return PolicySource("sb3", path, stats if stats.is_file() else None)
 
@@ -116,6 +123,9 @@ def check_policy(source: PolicySource, what: str = "policy") -> None:
     Raises:
         AssetError: The file cannot be used; the message names it, what is wrong and the fix.
     """
+    if source.kind == "selector":
+        _read_selector(source, what)
+        return
     if source.kind != "sb3" or source.model is None:
         return
     path = source.model
@@ -145,6 +155,19 @@ def check_policy(source: PolicySource, what: str = "policy") -> None:
         raise AssetError(
             f"{what}: {path} is not a readable model .zip (truncated or corrupt: "
             f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); {fix}"
+        ) from None
+
+
+def _read_selector(source: PolicySource, what: str):
+    from semgrasp_env.policies.errors import PolicyFileError
+    from semgrasp_env.policies.selector import VariantSelector
+
+    try:
+        return VariantSelector.load(source.model)
+    except PolicyFileError as exc:
+        raise AssetError(
+            f"{what}: {exc}; pass a selector written by `semgrasp-env distil` "
+            "(VariantSelector.save) or --policy scripted"
         ) from None
 
 
@@ -186,10 +209,19 @@ def resolve_policy(policy: str | os.PathLike, hand: str) -> PolicySource:
 def policy_hand(source: PolicySource) -> str | None:
     """The hand a model was trained for, from the ``policy.json`` beside it (written by
     ``semgrasp-env train``) or else its action size (MANO 51, Shadow 24), read from the
-    model's ``data`` member without loading torch; None when it cannot be told."""
+    model's ``data`` member without loading torch; a selector's from its own file; None
+    when it cannot be told."""
     import json
     import zipfile
 
+    if source.kind == "selector":
+        from semgrasp_env.policies.errors import PolicyFileError
+        from semgrasp_env.policies.selector import VariantSelector
+
+        try:
+            return VariantSelector.load(source.model).hand
+        except PolicyFileError:
+            return None  # check_policy names what is wrong with the file
     if source.kind != "sb3" or source.model is None:
         return None
     meta = source.model.parent / "policy.json"
@@ -255,6 +287,15 @@ def load_policy(source: PolicySource, env) -> Policy:
         from semgrasp_env.controllers import ScriptedGrasp
 
         return ScriptedGrasp(env)
+    if source.kind == "selector":
+        selector = _read_selector(source, f"policy {source.model}")
+        want, got = len(selector.obs_mean), env.observation_space.shape
+        if got != (want,):
+            raise AssetError(
+                f"policy {source.model}: the {selector.hand} selector expects observations "
+                f"of {want} entries, the env gives {got}; use the selector of the env's hand"
+            )
+        return selector
     import torch
 
     from semgrasp_env import policies

@@ -190,7 +190,8 @@ def unpack(shipment: Shipment, job: Job, root: Path | None = None) -> Job:
         _write(folder, files)
         local = folder / model
         stats = layout.checkpoint_stats(local)
-        sources[hand] = PolicySource("sb3", local, stats if stats.is_file() else None)
+        kind = job.sources[hand].kind  # "sb3" or "selector"
+        sources[hand] = PolicySource(kind, local, stats if stats.is_file() else None)
     aliases = {o: alias for o, (alias, _) in shipment.objects.items()}
     grasps = tuple(
         dataclasses.replace(g, object=aliases[g.object]) if g.object in aliases else g

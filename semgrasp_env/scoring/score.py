@@ -152,7 +152,8 @@ def score_grasps(
             policy, protocol, seed or settings) is refused.
         hand: "mano", "shadow", "both", or a sequence of hands.
         policy: "scripted", "mano" / "shadow" (that hand's shipped PPO policy),
-            "trained" (each hand's shipped policy), or a path to an SB3 PPO ``.zip``.
+            "trained" (each hand's shipped policy), a path to an SB3 PPO ``.zip``, or a
+            variant selector ``.pt`` (``semgrasp-env distil``).
         trials: Episodes per grasp and hand; trial k resets with seed ``seed + k``.
         workers: Worker processes (None: every core this process may use; 1: in-process);
             with ``backend="ray"``, Ray tasks at a time (None: every CPU of the cluster).
