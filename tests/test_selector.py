@@ -214,3 +214,28 @@ def test_distil_cli_writes_a_selector_that_scores(grasps, tmp_path, capsys):
     assert code == 2
     err = capsys.readouterr().err
     assert "cannot read the selector" in err and "semgrasp-env distil" in err
+
+
+def test_a_selector_travels_to_a_ray_node_as_a_selector(first_obs, tmp_path, monkeypatch):
+    monkeypatch.setenv("SEMGRASP_ENV_DATA", str(tmp_path / "data"))  # unpack sets it
+    from semgrasp_env.scoring.policy import load_policy, resolve_policy
+    from semgrasp_env.scoring.ray_pool import pack, unpack
+    from semgrasp_env.scoring.worker import Job
+
+    obs = np.tile(first_obs[:1], (20, 1))
+    labels = _rule_labels(obs, 5)
+    path = fit_selector("mano", obs, labels, obs, labels, epochs=5).selector.save(
+        tmp_path / "run" / "selector.pt"
+    )
+    (base,) = load_grasps(GRASPS)
+    source = resolve_policy(path, "mano")
+    assert source.kind == "selector"
+    job = Job(grasps=(base,), entries=(0,), policy=str(path), sources={"mano": source})
+    local = unpack(pack(job, []), job, root=tmp_path / "node")
+    moved = local.sources["mano"]
+    assert moved.kind == "selector" and str(moved.model).startswith(str(tmp_path / "node"))
+    env = make_env("mano", [base])
+    try:
+        assert isinstance(load_policy(moved, env), VariantSelector)
+    finally:
+        env.close()
