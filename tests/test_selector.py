@@ -239,3 +239,28 @@ def test_a_selector_travels_to_a_ray_node_as_a_selector(first_obs, tmp_path, mon
         assert isinstance(load_policy(moved, env), VariantSelector)
     finally:
         env.close()
+
+
+def test_in_an_sb3_vec_env_each_episode_chooses_anew(first_obs, grasps):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    obs = np.tile(first_obs[:1], (20, 1))
+    labels = _rule_labels(obs, 5)
+    student = fit_selector("mano", obs, labels, obs, labels, epochs=5).selector
+    calls = []
+    choose = student.choose
+    student.choose = lambda o: calls.append(np.asarray(o).copy()) or choose(o)
+    venv = DummyVecEnv([lambda: make_env("mano", grasps), lambda: make_env("mano", grasps)])
+    try:
+        o = venv.reset()
+        starts, dones = 2, 0  # starts: episodes whose first observation reached predict
+        while True:
+            o, _, done, _ = venv.step(student.predict(o)[0])
+            dones += int(done.sum())
+            if dones >= 4:
+                break
+            starts += int(done.sum())  # auto-reset: o holds the new episodes' first obs
+    finally:
+        venv.close()
+    assert len(calls) == starts  # one choice per episode, none mid-episode
+    assert all(c[student._time] == 0 for c in calls)
