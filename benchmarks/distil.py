@@ -28,9 +28,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from policy_eval import BROKEN, mcnemar_p, wilson  # the same broken copies and statistics
 from semgrasp_env.policies import evaluate
-from semgrasp_env.policies.evaluation import EvalResult, GraspOutcome, _wilson, mcnemar
 from semgrasp_env.policies.selector import (
+    SCRIPTED_VARIANT,
     VARIANTS,
     chosen_labels,
     first_observations,
@@ -41,30 +42,19 @@ from semgrasp_env.policies.selector import (
 from semgrasp_env import load_grasps
 from semgrasp_env.synthesis import perturb
 
-BROKEN = {
-    "3 cm back": dict(translation_m=0.03, direction="back"),
-    "5 cm back": dict(translation_m=0.05, direction="back"),
-    "opened half way": dict(finger_open=0.5),
-}
-SCRIPTED = VARIANTS.index((0.0, 0.0))
-
 
 def rate(ok) -> str:
     ok = np.asarray(ok, bool)
-    lo, hi = _wilson(int(ok.sum()), len(ok))
+    lo, hi = wilson(int(ok.sum()), len(ok))
     return f"{100 * ok.mean():5.1f} % [{100 * lo:.0f}-{100 * hi:.0f}]"
 
 
 def paired(a, b, ids) -> str:
-    def result(ok):
-        outcomes = tuple(
-            GraspOutcome(i, "", bool(s), None, 0, 0, 0, 0) for i, s in zip(ids, ok, strict=True)
-        )
-        return EvalResult("", "", outcomes, 0.0)
-
-    t = mcnemar(result(a), result(b))
-    margin = 100 * (t.only_a - t.only_b) / len(ids)
-    return f"{margin:+.1f} points (only {t.only_a} vs {t.only_b}; McNemar p = {t.p_value:.2g})"
+    only_a, only_b, p = mcnemar_p(
+        dict(zip(ids, map(bool, a), strict=True)), dict(zip(ids, map(bool, b), strict=True))
+    )
+    margin = 100 * (only_a - only_b) / len(ids)
+    return f"{margin:+.1f} points (only {only_a} vs {only_b}; McNemar p = {p:.2g})"
 
 
 def main() -> int:
@@ -99,10 +89,10 @@ def main() -> int:
         best_single = int(np.argmax(labels["val"].mean(0)))
         for k in ("train", "val", "test"):
             L = labels[k]
-            print(f"  {k:5s} scripted {rate(L[:, SCRIPTED])}  best single on it "
+            print(f"  {k:5s} scripted {rate(L[:, SCRIPTED_VARIANT])}  best single on it "
                   f"{rate(L[:, int(np.argmax(L.mean(0)))])}  union {rate(L.any(1))}")  # fmt: skip
         print(f"test split ({len(test)} references on {len({g.object for g in test})} objects)")
-        print(f"  scripted                     {rate(y[:, SCRIPTED])}")
+        print(f"  scripted                     {rate(y[:, SCRIPTED_VARIANT])}")
         print(f"  best variant on val {tuple(VARIANTS[best_single])}  {rate(y[:, best_single])}")
         print(f"  best-of-15 ceiling (union)   {rate(y.any(1))}")
         broken = {}
@@ -122,7 +112,7 @@ def main() -> int:
             ok = np.array([o.success for o in run.outcomes])
             lookup = chosen_labels(y, fit.selector.choose(obs["test"]))
             print(f"  student seed {seed}: {rate(ok)} vs scripted "
-                  f"{paired(ok, y[:, SCRIPTED], ids)}; vs ceiling "
+                  f"{paired(ok, y[:, SCRIPTED_VARIANT], ids)}; vs ceiling "
                   f"{100 * (ok.mean() - y.any(1).mean()):+.1f}; "
                   f"val {100 * fit.selector.metadata['val_success']:.1f} % "
                   f"(epoch {fit.best_epoch}, {fit_s:.0f} s); run = search lookup on "

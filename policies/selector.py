@@ -30,7 +30,7 @@ import os
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,7 +39,11 @@ from semgrasp_env.policies.errors import ConfigError, PolicyFileError
 from semgrasp_env.controllers import ScriptedGrasp
 from semgrasp_env.envs.observation import observation_layout
 
+if TYPE_CHECKING:
+    from semgrasp_env.envs.hands import LiftHand
+
 __all__ = [
+    "SCRIPTED_VARIANT",
     "VARIANTS",
     "SelectorFit",
     "Variant",
@@ -70,30 +74,25 @@ VARIANTS: tuple[Variant, ...] = tuple(
     Variant(s, o) for s, o in itertools.product((0.0, 0.15, 0.3, 0.6, 1.0), (-0.01, 0.0, 0.01))
 )
 
-_HANDS = ("mano", "shadow")
-
-
-def _hand(name: str):
-    from semgrasp_env.envs.hands import ManoLiftHand, ShadowLiftHand
-
-    if name not in _HANDS:
-        raise ConfigError(f"unknown hand {name!r}; use one of {list(_HANDS)}")
-    return {"mano": ManoLiftHand, "shadow": ShadowLiftHand}[name]()
+#: Index of the scripted controller itself (no squeeze, the wrist at the reference).
+SCRIPTED_VARIANT = VARIANTS.index(Variant(0.0, 0.0))
 
 
 class VariantController:
     """Execute one :class:`Variant` through the env's residual actions (SB3 ``predict``).
 
     Args:
-        hand: "mano" or "shadow".
+        hand: "mano" or "shadow", or the env's :class:`~semgrasp_env.envs.hands.LiftHand`.
         variant: The correction.
     """
 
-    def __init__(self, hand: str, variant: Variant) -> None:
-        lift_hand = _hand(hand)
-        self.hand, self.variant = hand, Variant(*variant)
-        self._scripted = ScriptedGrasp(hand=lift_hand, squeeze=self.variant.squeeze)
-        scale = lift_hand.action_scale()
+    def __init__(self, hand: str | LiftHand, variant: Variant) -> None:
+        from semgrasp_env.envs.hands import lift_hand
+
+        hand = lift_hand(hand) if isinstance(hand, str) else hand
+        self.hand, self.variant = hand.name, Variant(*variant)
+        self._scripted = ScriptedGrasp(hand=hand, squeeze=self.variant.squeeze)
+        scale = hand.action_scale()
         self._wrist = np.zeros(len(scale), dtype=np.float32)
         # The palm faces the world's -z in the lift envs: "towards the object" is down.
         self._wrist[2] = -self.variant.wrist_offset_m / scale[2]
@@ -154,8 +153,10 @@ def search_variants(
     from semgrasp_env.policies.environment import load_grasp_set
     from tqdm.auto import tqdm
 
+    from semgrasp_env.envs.hands import lift_hand
+
     grasp_list = list(load_grasp_set(grasps, hand))
-    _hand(hand)
+    lift_hand(hand)  # a bad name fails here, not in every worker
     cache = Path(cache_dir) if cache_dir is not None else None
     if cache is not None:
         cache.mkdir(parents=True, exist_ok=True)
@@ -248,6 +249,8 @@ class VariantSelector:
     def __init__(self, hand, state_dict, obs_mean, obs_std, *, hidden=128, metadata=None):
         import torch
 
+        from semgrasp_env.envs.hands import lift_hand
+
         self.hand = hand
         self.obs_mean = np.asarray(obs_mean, dtype=np.float32)
         self.obs_std = np.asarray(obs_std, dtype=np.float32)
@@ -257,13 +260,11 @@ class VariantSelector:
         self._net.load_state_dict(state_dict)
         self._net.eval()
         self._torch = torch
-        lift_hand = _hand(hand)
-        n_finger = lift_hand.nq - 6
-        layout = observation_layout(
-            n_finger, len(lift_hand.keypoint_sites), len(lift_hand.link_bodies)
-        )
+        body = lift_hand(hand)
+        layout = observation_layout(body.nq - 6, len(body.keypoint_sites), len(body.link_bodies))
         self._time = layout["time"].start
-        self._controllers = [VariantController(hand, v) for v in VARIANTS]
+        self._nu = len(body.action_scale())
+        self._controllers = [VariantController(body, v) for v in VARIANTS]  # one hand for all
         self._chosen: dict[int, int] = {}
 
     @property
@@ -290,7 +291,7 @@ class VariantSelector:
                 f"{len(self.obs_mean)} entries); use the selector of the env's hand"
             )
         batch = obs.reshape(-1, obs.shape[-1])
-        actions = np.empty((len(batch), len(self._controllers[0]._wrist)), dtype=np.float32)
+        actions = np.empty((len(batch), self._nu), dtype=np.float32)
         for i, o in enumerate(batch):
             if o[self._time] == 0 or i not in self._chosen:
                 self._chosen[i] = int(self.choose(o)[0])
@@ -472,19 +473,21 @@ def distil(
     import hashlib
     import time
 
+    from semgrasp_env.policies.environment import load_grasp_set
+
     out = Path(out)
     files = {"train": Path(grasps), "val": Path(eval_grasps)}
     labels, obs = {}, {}
     start = time.perf_counter()
     for split, path in files.items():
-        labels[split] = search_variants(path, hand, cache_dir=out / "search" / split,
+        grasp_set = load_grasp_set(path, hand)  # read once for the search and the resets
+        labels[split] = search_variants(grasp_set, hand, cache_dir=out / "search" / split,
                                         workers=workers, progress=progress)  # fmt: skip
-        obs[split] = first_observations(path, hand)
+        obs[split] = first_observations(grasp_set, hand)
     search_s = time.perf_counter() - start
     fit = fit_selector(hand, obs["train"], labels["train"], obs["val"], labels["val"],
                        seed=seed, epochs=epochs)  # fmt: skip
     val = labels["val"]
-    scripted = VARIANTS.index((0.0, 0.0))
     record = {
         "hand": hand,
         "seed": seed,
@@ -499,7 +502,7 @@ def distil(
             for k, p in files.items()
         },
         "validation": {
-            "scripted": float(val[:, scripted].mean()),
+            "scripted": float(val[:, SCRIPTED_VARIANT].mean()),
             "best_single_variant": float(val.mean(0).max()),
             "union_of_variants": float(val.any(1).mean()),
             "selector": fit.selector.metadata["val_success"],

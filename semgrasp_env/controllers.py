@@ -63,12 +63,9 @@ class ScriptedGrasp:
     @classmethod
     def for_hand(cls, name: str, *, squeeze: float = 0.0) -> ScriptedGrasp:
         """The controller for a hand by name ("mano" or "shadow"), without an env."""
-        from semgrasp_env.envs.hands import ManoLiftHand, ShadowLiftHand
+        from semgrasp_env.envs.hands import lift_hand
 
-        hands = {"mano": ManoLiftHand, "shadow": ShadowLiftHand}
-        if name not in hands:
-            raise SemGraspError(f"unknown hand {name!r}; use one of {sorted(hands)}")
-        return cls(hand=hands[name](), squeeze=squeeze)
+        return cls(hand=lift_hand(name), squeeze=squeeze)
 
     def __call__(self, obs: NDArray) -> NDArray[np.float32]:
         """Return the action (nu,) for an observation, or (n, nu) for a batch."""

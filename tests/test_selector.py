@@ -10,6 +10,7 @@ from conftest import REPO
 from semgrasp_env.policies import evaluate, selector
 from semgrasp_env.policies.errors import ConfigError, PolicyFileError
 from semgrasp_env.policies.selector import (
+    SCRIPTED_VARIANT,
     VARIANTS,
     Variant,
     VariantController,
@@ -70,7 +71,7 @@ def test_search_labels_are_the_variants_verdicts_and_resume_from_the_cache(
     labels = search_variants(grasps, "mano", cache_dir=tmp_path, chunk=1, progress=False)
     assert labels.shape == (2, len(VARIANTS)) and labels.dtype == bool
     scripted = evaluate("scripted", grasps, hand="mano")
-    column = VARIANTS.index((0.0, 0.0))
+    column = SCRIPTED_VARIANT
     assert list(labels[:, column]) == [o.success for o in scripted.outcomes]
     assert len(list(tmp_path.glob("mano-v*.json"))) == 2 * len(VARIANTS)
 

@@ -26,7 +26,14 @@ from semgrasp_env.mano.pose import qpos as mano_qpos
 from semgrasp_env.objects import ObjectAsset
 from semgrasp_env.shadow import constants as shadow_c
 
-__all__ = ["HandReference", "LiftHand", "ManoLiftHand", "ShadowLiftHand", "retarget_grasps"]
+__all__ = [
+    "HandReference",
+    "LiftHand",
+    "ManoLiftHand",
+    "ShadowLiftHand",
+    "lift_hand",
+    "retarget_grasps",
+]
 
 
 def retarget_grasps(
@@ -346,3 +353,17 @@ class ShadowLiftHand(LiftHand):
 
     def ctrl(self, qpos_target: NDArray) -> NDArray[np.float64]:
         return qpos_target[..., self._ctrl_index]
+
+
+def lift_hand(name: str) -> LiftHand:
+    """A hand by name ("mano" or "shadow"), with its default settings.
+
+    Raises:
+        ConfigError: Another name.
+    """
+    from semgrasp_env.errors import ConfigError
+
+    hands = {"mano": ManoLiftHand, "shadow": ShadowLiftHand}
+    if name not in hands:
+        raise ConfigError(f"unknown hand {name!r}; use one of {sorted(hands)}")
+    return hands[name]()

@@ -215,12 +215,9 @@ def policy_hand(source: PolicySource) -> str | None:
     import zipfile
 
     if source.kind == "selector":
-        from semgrasp_env.policies.errors import PolicyFileError
-        from semgrasp_env.policies.selector import VariantSelector
-
         try:
-            return VariantSelector.load(source.model).hand
-        except PolicyFileError:
+            return _read_selector(source, "policy").hand
+        except AssetError:
             return None  # check_policy names what is wrong with the file
     if source.kind != "sb3" or source.model is None:
         return None
