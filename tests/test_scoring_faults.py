@@ -219,8 +219,9 @@ def test_ctrl_c_to_the_process_group_while_workers_start(tmp_path, procs):
     workers = _workers(p.pid)
     procs.pids |= set(workers)
     time.sleep(0.4)  # they are importing (~1 s): Python's own SIGINT handler is installed
-    # The main process may be importing trimesh for the objects, whose optional imports
-    # catch BaseException and so swallow a KeyboardInterrupt: press Ctrl-C until it ends.
+    # The main process may be importing trimesh for the objects; its optional imports catch
+    # BaseException, so the objects package holds a Ctrl-C until the import is done
+    # (semgrasp_env._interrupts). Press Ctrl-C until the run ends.
     for _ in range(60):
         os.killpg(p.pid, signal.SIGINT)
         try:

@@ -19,6 +19,7 @@ import importlib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from semgrasp_env._interrupts import deferred_interrupt
 from semgrasp_env.paths import assets_dir, data_dir
 
 __all__ = [
@@ -76,7 +77,9 @@ def __getattr__(name: str):
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    # The submodules import trimesh, whose optional imports would swallow a Ctrl-C.
+    with deferred_interrupt():
+        value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
     globals()[name] = value
     return value
 
