@@ -6,16 +6,17 @@ Usage (from the repository root)::
     .venv/bin/python benchmarks/objects.py --thresholds 0.02,0.05,0.1
     .venv/bin/python benchmarks/objects.py --objects mug,bowl --repeat 50
     .venv/bin/python benchmarks/objects.py --ycb                 # real scanned YCB meshes
-    .venv/bin/python benchmarks/objects.py --ycb DIR --objects 025_mug --old-time-limit 900
+    .venv/bin/python benchmarks/objects.py --ycb DIR --objects 025_mug --old scan
 
 ``--ycb [DIR]`` decomposes every ``DIR/<name>/textured_meshlab.obj`` (default
 ``../shared/data/dgrasp-dexycb/meshes`` beside the repository; skipped with a note when
-absent) with the package default and with the previous default (:data:`OLD_DEFAULT`: CoACD's
-voxel re-meshing on, 150 MCTS iterations, no face budget) side by side: wall seconds, CPU
-seconds of the CoACD process, hulls, volume IoU and dev95 (the 95th-percentile distance by
-which the collision surface stands out of the object). The previous default is stopped after
-``--old-time-limit`` seconds (it ran for up to 15 minutes on these meshes); ``--no-old``
-skips it.
+absent) with the package default and with an earlier default side by side (``--old``, one of
+:data:`OLD_DEFAULTS`: ``cap64``, the default until the hull cap went from 64 to 256; ``scan``,
+the one before the scan speed-ups: CoACD's voxel re-meshing on, 150 MCTS iterations, no face
+budget): wall seconds, CPU seconds of the CoACD process, hulls, volume IoU and dev95 (the
+95th-percentile distance by which the collision surface stands out of the object). The
+earlier default is stopped after ``--old-time-limit`` seconds (``scan`` ran for up to 15
+minutes on these meshes); ``--no-old`` skips it.
 
 For each threshold and object it runs CoACD afresh (never from the cache; the cache is a
 temporary folder, so nothing of yours is touched) and prints wall time, hull count, the
@@ -40,8 +41,17 @@ from pathlib import Path
 
 #: The YCB meshes of the shared D-Grasp data, beside the repository.
 YCB_DIR = Path(__file__).resolve().parents[1].parent / "shared/data/dgrasp-dexycb/meshes"
-#: The decomposition defaults before the face budget and the scan speed-ups (as a config).
-OLD_DEFAULT = {"mcts_iterations": 150, "preprocess_mode": "auto", "max_faces": 10**9}
+#: Earlier decomposition defaults, as changes to today's: ``cap64``, before the hull cap went
+#: from 64 to 256; ``scan``, before the face budget and the scan speed-ups (and the new cap).
+OLD_DEFAULTS = {
+    "cap64": {"max_hulls": 64},
+    "scan": {
+        "mcts_iterations": 150,
+        "preprocess_mode": "auto",
+        "max_faces": 10**9,
+        "max_hulls": 64,
+    },
+}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -67,8 +77,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ycb", nargs="?", const=str(YCB_DIR), default=None, metavar="DIR",
                         help="real YCB meshes instead of the bundled set "
                              f"(default {YCB_DIR})")  # fmt: skip
+    parser.add_argument("--old", choices=sorted(OLD_DEFAULTS), default="cap64",
+                        help="--ycb: the earlier default to compare with")  # fmt: skip
     parser.add_argument("--old-time-limit", type=float, default=300.0,
-                        help="seconds before the previous default is stopped (--ycb)")  # fmt: skip
+                        help="seconds before the earlier default is stopped (--ycb)")  # fmt: skip
     parser.add_argument("--no-old", action="store_true",
                         help="--ycb: only the current default")  # fmt: skip
     args = parser.parse_args(argv)
@@ -143,7 +155,7 @@ def _children_cpu() -> float:
 
 
 def ycb(folder: Path, args: argparse.Namespace) -> int:
-    """Per YCB mesh: CoACD seconds, hulls, IoU, dev95 under the new and the old default."""
+    """Per YCB mesh: CoACD seconds, hulls, IoU, dev95 under the default and an earlier one."""
     if not folder.is_dir():
         print(f"--ycb: {folder} is absent (the shared D-Grasp/DexYCB data); nothing to measure")
         return 0
@@ -158,7 +170,8 @@ def ycb(folder: Path, args: argparse.Namespace) -> int:
         paths = [p for p in paths if p.parent.name in wanted]
     configs = {"new": DecompositionConfig()}
     if not args.no_old:
-        configs["old"] = DecompositionConfig(**OLD_DEFAULT, time_limit=args.old_time_limit)
+        configs[args.old] = DecompositionConfig(**OLD_DEFAULTS[args.old],
+                                                time_limit=args.old_time_limit)  # fmt: skip
     head = " | ".join(f"{k + ' sec':>8} {'cpu':>6} {'hulls':>5} {'IoU':>5} {'dev95mm':>7}"
                       for k in configs)  # fmt: skip
     print(f"{'mesh':<22} {'faces':>5} | {head}")

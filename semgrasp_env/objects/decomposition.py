@@ -23,8 +23,8 @@ worst object in brackets; CoACD seconds for all 12 on a loaded 2-core machine)::
 0.03 keeps the collision surface within half a millimetre of the object (p95, mean over the
 set) like 0.02 but with a fifth fewer hulls (0.02 puts the mug and pitcher close to the cap);
 0.05 doubles the surface error and fills a third of the pitcher's handle opening and spout.
-The bowl (a 5 mm curved shell) hits the 64-hull cap at every threshold up to 0.05; its
-pieces stand out of the shell by at most ~2.4 mm (p95). Single convex objects (ball, box,
+The bowl (a 5 mm curved shell) hit the 64-hull cap (the cap then) at every threshold up to
+0.05; its pieces stood out of the shell by at most ~2.4 mm (p95). Single convex objects (ball, box,
 can, pen) are one or two hulls; the 128-vertex cap shrinks the ball by ~1.4 mm (p95).
 
 Real scanned meshes. On the 20 YCB meshes of D-Grasp (1,000-1,600 triangles, closed) the
@@ -40,7 +40,7 @@ soup can 923 s, mug 811 s; loaded machine). Two causes, found with CoACD's own l
    instead of 136 s and its IoU rises from 0.942 to 0.984.
 2. Surface noise. The threshold is relative (0.03 x half the largest extent, 1.3-1.7 mm
    here), and the scans' dents exceed it, so CoACD cuts on until 85-200 pieces (a
-   synthetic can needs 2) and then merges them down to the 64-hull cap in O(pieces^2)
+   synthetic can needs 2) and then merges them down to the (then) 64-hull cap in O(pieces^2)
    cost evaluations. Each cut costs ``mcts_iterations`` tree-search evaluations: 50
    instead of 150 makes the mug's cuts 2.4x cheaper (62 -> 26 CPU s for ~190 pieces, union
    IoU of those pieces 0.895 vs 0.898). Measured and not taken: Taubin smoothing (the tuna
@@ -55,13 +55,24 @@ at 100, 0.908 at 150). The bundled ``hulls.npz`` were regenerated with
 unchanged), rather than keeping old files valid through a versioned params scheme: the
 new iteration count changes the hulls, so old files could not stand for the new default.
 
-YCB figures at the new default (``benchmarks/objects.py --ycb``; the old default beside it,
-stopped after ``--old-time-limit``): the table in ``docs/benchmarks.md`` (Objects), which
-the README's Objects section (now ``docs/objects.md``) points to: at most 39 CPU s per mesh
-(the mug), 16 of 20 at IoU >= 0.9, mean 0.919. Thin walls stay hard
-for any setting: the YCB bowl is a 0.9 mm shell (volume/area), which 64 convex pieces cannot
-follow (union IoU ~0.36: each hull is a flat cap a few mm deep over a 1 mm wall); the mug's
-5 mm wall reaches 0.75 (the old default 0.65).
+Hull cap: 256, up from 64. A scan that CoACD cuts into more pieces than the cap is merged
+back down to it, pair by pair, and those merges cost time and fidelity: on the YCB meshes
+(``benchmarks/objects.py --ycb``, the 64 cap beside it as ``--old cap64``; quiet 2-core
+machine) the 8 meshes that reached 64 now keep 72-172 hulls, take 4-26 % less time (the mug
+14.8 s instead of 20.1 s, 25 instead of 31 CPU s) and follow the object more closely (the
+mug's union IoU 0.752 -> 0.888, dev95 2.45 -> 0.88 mm; the clamp 0.728 -> 0.773; the bowl
+0.361 -> 0.448); the other 12 get the same hulls. All 20: at most 18.2 s (27.7 CPU s, the
+tomato soup can), IoU mean 0.933 (0.918 under the 64 cap), dev95 mean 0.80 mm (0.97). Of the
+bundled objects only the bowl reached the cap (64 -> 114 hulls, IoU 0.781 -> 0.863; its
+bundled grasps lift exactly as before). More hulls cost MuJoCo little: scripted episodes on
+the DexYCB labels of the changed objects took +1 to +6 % per step, +18 % for the mug's 172
+(ad hoc timing, one process). Thin walls stay hard for any setting: the YCB bowl is a 0.9 mm
+shell (volume/area) that convex pieces follow only with a flat cap a few mm deep over each
+patch of the wall (IoU 0.45), and the clamp and scissors stay below 0.9 (0.77, 0.87); 16 of
+the 20 YCB meshes reach IoU 0.9 under either cap. Whether the hulls are what drops the real
+grasps on these objects: the DexYCB labels of the bowl, clamp, mug and scissors lift
+about the same with hulls whose surface error is half or less (threshold 0.02 and the 256
+cap: 32 of 74 labels against 34 of 74), so they are not.
 
 Bounds: a mesh above :data:`MAX_FACES` triangles (``max_faces``) is simplified to that
 budget before CoACD (:func:`simplify_to_faces`; a 327,680-triangle sphere, more than 600 s
@@ -71,7 +82,9 @@ stopped after ``time_limit`` seconds (:data:`DEFAULT_TIME_LIMIT`) with a
 
 Caps: at most :data:`MAX_HULLS` hulls per object (CoACD merges the closest pieces beyond
 that) and :data:`MAX_HULL_VERTICES` vertices per hull (CoACD decimates each hull); both
-keep MuJoCo's convex collision (GJK/EPA on hull vertices) fast.
+keep MuJoCo's convex collision (GJK/EPA on hull vertices) fast. An object registered under
+an earlier cap keeps its ``hulls.npz``; loading it decomposes it again under today's
+parameters once (then from the cache).
 """
 
 from __future__ import annotations
@@ -117,7 +130,7 @@ __all__ = [
 #: CoACD concavity threshold used unless told otherwise (chosen by measurement, see above).
 DEFAULT_THRESHOLD = 0.03
 #: Most convex hulls per object.
-MAX_HULLS = 64
+MAX_HULLS = 256
 #: Most vertices per convex hull.
 MAX_HULL_VERTICES = 128
 #: Face budget: a mesh with more triangles is simplified to at most this many before CoACD.
