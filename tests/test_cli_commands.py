@@ -239,11 +239,13 @@ def test_a_ctrl_c_python_could_not_raise_is_delivered_again(monkeypatch, capsys)
 
     monkeypatch.setattr(objects_cli, "_list", run)
     before = sys.unraisablehook
-    assert main(["objects", "list"]) == 130
+    try:
+        assert main(["objects", "list"]) == 130
+    finally:  # main ignores SIGINT after one; the later tests need Python's handler
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     err = capsys.readouterr().err
     assert "Exception ignored" not in err and "KeyboardInterrupt" not in err
     assert err.strip() == "semgrasp-env objects: interrupted"
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # main ignores it after one
     assert sys.unraisablehook is before  # put back
 
 

@@ -10,6 +10,14 @@ import pytest
 from semgrasp_env._interrupts import deferred_interrupt
 
 
+@pytest.fixture(autouse=True)
+def _python_sigint_handler():
+    """Each test starts and ends with Python's own SIGINT handler, whatever ran before."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 def _swallowing_import():
     """What trimesh's optional imports do: catch everything, keep going."""
     try:
