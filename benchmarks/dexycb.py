@@ -22,11 +22,18 @@ objects), scores it through ``score_grasps`` (the CLI's path) and prints, side b
     .venv/bin/python benchmarks/dexycb.py --labels dexycb_test_labels.pkl --meshes DIR
     .venv/bin/python benchmarks/dexycb.py --hand mano --policy scripted --no-broken
     .venv/bin/python benchmarks/dexycb.py --levers      # what each setting of v1 buys
+    .venv/bin/python benchmarks/dexycb.py --forces      # the grip at the release
 
 ``--levers`` runs the scripted MANO-like hand (0.3 kg) with one setting of the ``-v1``
 physics or close turned back at a time (and the broken copies for the ones that repair
 grasps): the measurement behind each default (``ManoHandConfig``, ``CloseConfig``,
 ``PhysicsConfig``).
+
+``--forces`` runs the scripted MANO-like hand (0.3 kg) and reads the grip the close formed,
+at the release (the lift's own ``ReleaseState``, the object still held by the weld): per
+label the hand-object contacts, the sum of their forces and the share of it that does not
+cancel out (|net force| / sum of |forces|: 0 for a balanced squeeze, 1 when every digit
+pushes the same way), each against the verdict.
 
 Objects are registered in the user registry (``$SEMGRASP_ENV_DATA``); the first run
 decomposes the 20 YCB meshes (minutes), later runs reuse them.
@@ -180,6 +187,66 @@ def _run_levers(grasps, broken, split, workers) -> None:
     )
 
 
+def _forces_group(grasps):
+    """Worker: scripted episodes of one object's grasps; the grip at each release."""
+    import mujoco
+
+    from semgrasp_env.controllers import ScriptedGrasp
+    from semgrasp_env.envs.mano_lift import MANOLiftEnv
+    from semgrasp_env.scoring.episode import run_episode
+
+    env = MANOLiftEnv(grasps=grasps, object_mass=0.3)
+    policy = ScriptedGrasp(env)
+    out = []
+    force = np.zeros(6)
+    for i in range(len(grasps)):
+        held = bool(run_episode(env, policy, i, 0).success)
+        scene = env.placement(i).scene
+        m, d = scene.model, scene.data
+        mujoco.mj_setState(m, d, env.release_state.state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(m, d)
+        obj = {int(g) for g in scene.object_geoms}
+        hand = {int(g) for g in np.flatnonzero(scene.link_of_geom >= 0)}
+        net, total, n = np.zeros(3), 0.0, 0
+        for k in range(d.ncon):
+            c = d.contact[k]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if not ((g1 in obj and g2 in hand) or (g2 in obj and g1 in hand)):
+                continue
+            mujoco.mj_contactForce(m, d, k, force)  # in the contact frame, on geom2
+            on_object = c.frame.reshape(3, 3).T @ force[:3] * (-1.0 if g1 in obj else 1.0)
+            net += on_object
+            total += float(np.linalg.norm(on_object))
+            n += 1
+        out.append((held, n, total, float(np.linalg.norm(net)) / total if total > 0 else 1.0))
+    env.close()
+    return out
+
+
+def _run_forces(grasps, workers) -> None:
+    import multiprocessing
+
+    groups: dict[str, list] = {}
+    for g in grasps:
+        groups.setdefault(g.object, []).append(g)
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        done = pool.map(_forces_group, list(groups.values()))
+    rows = np.array([r for res in done for r in res], dtype=float)
+    held = rows[:, 0] == 1
+    print("\nThe grip at the release (MANO-like hand, scripted, 0.3 kg; medians)")
+    print("| | labels | contacts | sum of contact forces (N) | unbalanced share |")
+    print("| --- | --- | --- | --- | --- |")
+    for name, pick in (("held", held), ("dropped or slid", ~held)):
+        print(f"| {name} | {pick.sum()} | {np.median(rows[pick, 1]):.0f} | "
+              f"{np.median(rows[pick, 2]):.1f} | {np.median(rows[pick, 3]):.2f} |")  # fmt: skip
+    print("\n| unbalanced share | labels | held |")
+    print("| --- | --- | --- |")
+    for lo, hi in ((0.0, 0.2), (0.2, 0.4), (0.4, 0.6), (0.6, 0.8), (0.8, 1.01)):
+        pick = (rows[:, 3] >= lo) & (rows[:, 3] < hi)
+        rate = f"{100 * rows[pick, 0].mean():.1f} %" if pick.any() else "-"
+        print(f"| {lo:.1f}-{min(hi, 1.0):.1f} | {pick.sum()} | {rate} |")
+
+
 def _merge(into: dict, ok: dict) -> None:
     for key, held in ok.items():
         into[key] = into.get(key, False) or bool(held)
@@ -204,6 +271,7 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--out", default=None, help="keep the grasp file and scoring folders")
     parser.add_argument("--levers", action="store_true", help="the v1 settings one at a time")
+    parser.add_argument("--forces", action="store_true", help="the grip at the release")
     args = parser.parse_args()
 
     labels = Path(args.labels)
@@ -235,10 +303,14 @@ def main() -> int:
         "wrist 3 cm back": perturb(grasps, translation_m=0.03, direction="back", seed=0),
     }
 
-    if args.levers:
+    if args.levers or args.forces:
         import os
 
-        _run_levers(grasps, broken, split, args.workers or len(os.sched_getaffinity(0)))
+        workers = args.workers or len(os.sched_getaffinity(0))
+        if args.levers:
+            _run_levers(grasps, broken, split, workers)
+        if args.forces:
+            _run_forces(grasps, workers)
         return 0
 
     def split_of(copies):
