@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from typing import NamedTuple
 
 __all__ = [
     "BEST_DIR",
@@ -39,10 +40,12 @@ __all__ = [
     "MONITOR_DIR",
     "TENSORBOARD_DIR",
     "VECNORMALIZE",
+    "PolicyFiles",
     "checkpoint_record",
     "checkpoint_stats",
     "checkpoint_steps",
     "latest_checkpoint",
+    "policy_files",
     "write_checkpoint_record",
 ]
 
@@ -76,6 +79,48 @@ def checkpoint_stats(path: str | Path) -> Path:
     if steps is None:
         return path.with_name(VECNORMALIZE)
     return path.with_name(f"{CHECKPOINT_PREFIX}_vecnormalize_{steps}_steps.pkl")
+
+
+class PolicyFiles(NamedTuple):
+    """Where the files that :func:`semgrasp_env.policies.load` reads for a model lie.
+
+    Each may be absent. Attributes:
+        model: The PPO model (SB3 zip).
+        stats: Its VecNormalize statistics as ``train`` and the checkpoints write them
+            (:func:`checkpoint_stats`).
+        zoo_stats: rl-zoo3's statistics (``ENV.zip`` beside ``ENV/vecnormalize.pkl``).
+        zoo_config: rl-zoo3's hyperparameters (``ENV/config.yml``).
+        metadata: ``policy.json`` candidates, nearest first: beside the model, then one
+            folder up (a checkpoint or ``best/`` model in a run folder).
+    """
+
+    model: Path
+    stats: Path
+    zoo_stats: Path
+    zoo_config: Path
+    metadata: tuple[Path, ...]
+
+    def existing(self) -> tuple[Path, ...]:
+        """The files that are there, the model first."""
+        paths = (self.model, self.stats, self.zoo_stats, self.zoo_config, *self.metadata)
+        return tuple(p for p in paths if p.is_file())
+
+    def metadata_file(self) -> Path | None:
+        """The ``policy.json`` that belongs to the model: the nearest one there, or None."""
+        return next((p for p in self.metadata if p.is_file()), None)
+
+
+def policy_files(model: str | Path) -> PolicyFiles:
+    """Return the :class:`PolicyFiles` of the PPO model file ``model``."""
+    model = Path(model)
+    zoo = model.parent / model.stem
+    return PolicyFiles(
+        model,
+        checkpoint_stats(model),
+        zoo / VECNORMALIZE,
+        zoo / CONFIG,
+        (model.parent / METADATA, model.parent.parent / METADATA),
+    )
 
 
 def checkpoint_record(path: str | Path) -> Path:

@@ -177,11 +177,11 @@ def load(name_or_path: str | os.PathLike) -> LoadedPolicy:
         path = folder / layout.MODEL
     else:
         path = _model_file(Path(text))
-    stats_path = layout.checkpoint_stats(path)
-    zoo_stats = path.parent / path.stem / layout.VECNORMALIZE  # rl-zoo3: ENV.zip, ENV/
-    if not stats_path.is_file() and zoo_stats.is_file():
-        stats_path = zoo_stats
-    metadata = _metadata(path)
+    files = layout.policy_files(path)
+    stats_path = files.stats
+    if not stats_path.is_file() and files.zoo_stats.is_file():
+        stats_path = files.zoo_stats
+    metadata = _metadata(files)
     if not stats_path.is_file():
         if metadata.get("normalize", True):
             raise PolicyFileError(
@@ -208,7 +208,7 @@ def load(name_or_path: str | os.PathLike) -> LoadedPolicy:
     if recorded is not None and str(recorded).rsplit("-v", 1)[0] not in known:
         raise PolicyFileError(f"{path}: unknown env id {recorded!r} in policy.json")
     if "env_wrapper" not in metadata:  # rl-zoo3 writes its hyperparameters in ENV/config.yml
-        metadata = {**metadata, "env_wrapper": _zoo_env_wrapper(path.parent / path.stem)}
+        metadata = {**metadata, "env_wrapper": _zoo_env_wrapper(files.zoo_config)}
     if "hand" not in metadata:  # e.g. a model trained by rl-zoo3: tell by the action size
         hand = _hand_by_action_size(int(model.action_space.shape[0]))
         if hand is not None:
@@ -242,22 +242,20 @@ def _model_file(path: Path) -> Path:
     return path
 
 
-def _metadata(model_path: Path) -> dict[str, Any]:
-    for folder in (model_path.parent, model_path.parent.parent):
-        candidate = folder / layout.METADATA
-        if candidate.is_file():
-            try:
-                return json.loads(candidate.read_text())
-            except ValueError as exc:
-                raise PolicyFileError(f"{candidate} is not valid JSON: {exc}") from exc
-    return {}
+def _metadata(files: layout.PolicyFiles) -> dict[str, Any]:
+    candidate = files.metadata_file()
+    if candidate is None:
+        return {}
+    try:
+        return json.loads(candidate.read_text())
+    except ValueError as exc:
+        raise PolicyFileError(f"{candidate} is not valid JSON: {exc}") from exc
 
 
-def _zoo_env_wrapper(folder: Path) -> str | None:
+def _zoo_env_wrapper(config: Path) -> str | None:
     """The ``env_wrapper`` of an rl-zoo3 run (its ``config.yml``: an OrderedDict of pairs)."""
     import yaml
 
-    config = folder / "config.yml"
     if not config.is_file():
         return None
 

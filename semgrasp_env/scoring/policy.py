@@ -207,8 +207,9 @@ def resolve_policy(policy: str | os.PathLike, hand: str) -> PolicySource:
 
 
 def policy_hand(source: PolicySource) -> str | None:
-    """The hand a model was trained for, from the ``policy.json`` beside it (written by
-    ``semgrasp-env train``) or else its action size (MANO 51, Shadow 24), read from the
+    """The hand a model was trained for, from its ``policy.json`` (written by ``semgrasp-env
+    train``; beside the model or one folder up, as ``policies.load`` reads it) or else its
+    action size (MANO 51, Shadow 24), read from the
     model's ``data`` member without loading torch; a selector's from its own file; None
     when it cannot be told."""
     import json
@@ -221,10 +222,12 @@ def policy_hand(source: PolicySource) -> str | None:
             return None  # check_policy names what is wrong with the file
     if source.kind != "sb3" or source.model is None:
         return None
-    meta = source.model.parent / "policy.json"
+    from semgrasp_env.policies import layout
+
+    meta = layout.policy_files(source.model).metadata_file()
     try:
-        hand = json.loads(meta.read_text()).get("hand") if meta.is_file() else None
-    except (OSError, ValueError):
+        hand = json.loads(meta.read_text()).get("hand") if meta is not None else None
+    except (OSError, ValueError, AttributeError):  # AttributeError: not a JSON object
         hand = None
     if hand in ("mano", "shadow"):
         return hand

@@ -119,18 +119,8 @@ def _policy_files(model: Path) -> tuple[str, dict[str, bytes]]:
     from semgrasp_env.policies import layout
 
     root = model.parent.parent
-    candidates = [
-        model,
-        layout.checkpoint_stats(model),
-        model.parent / model.stem / layout.VECNORMALIZE,  # rl-zoo3: ENV.zip, ENV/
-        model.parent / model.stem / layout.CONFIG,
-        model.parent / layout.METADATA,
-        root / layout.METADATA,
-    ]
-    files = {}
-    for path in candidates:
-        if path.is_file():
-            files[path.relative_to(root).as_posix()] = path.read_bytes()
+    files = {p.relative_to(root).as_posix(): p.read_bytes()
+             for p in layout.policy_files(model).existing()}  # fmt: skip
     return model.relative_to(root).as_posix(), files
 
 
