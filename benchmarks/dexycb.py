@@ -29,7 +29,7 @@ physics or close turned back at a time (and the broken copies for the ones that 
 grasps): the measurement behind each default (``ManoHandConfig``, ``CloseConfig``,
 ``PhysicsConfig``).
 
-``--forces`` runs the scripted MANO-like hand (0.3 kg) and reads the grip the close formed,
+``--forces`` runs the scripted hands (``--hand``; 0.3 kg) and reads the grip the close formed,
 at the release (the lift's own ``ReleaseState``, the object still held by the weld): per
 label the hand-object contacts, the sum of their forces and the share of it that does not
 cancel out (|net force| / sum of |forces|: 0 for a balanced squeeze, 1 when every digit
@@ -187,15 +187,17 @@ def _run_levers(grasps, broken, split, workers) -> None:
     )
 
 
-def _forces_group(grasps):
+def _forces_group(job):
     """Worker: scripted episodes of one object's grasps; the grip at each release."""
     import mujoco
 
     from semgrasp_env.controllers import ScriptedGrasp
     from semgrasp_env.envs.mano_lift import MANOLiftEnv
+    from semgrasp_env.envs.shadow_lift import ShadowLiftEnv
     from semgrasp_env.scoring.episode import run_episode
 
-    env = MANOLiftEnv(grasps=grasps, object_mass=0.3)
+    grasps, hand = job
+    env = (MANOLiftEnv if hand == "mano" else ShadowLiftEnv)(grasps=grasps, object_mass=0.3)
     policy = ScriptedGrasp(env)
     out = []
     force = np.zeros(6)
@@ -223,17 +225,17 @@ def _forces_group(grasps):
     return out
 
 
-def _run_forces(grasps, workers) -> None:
+def _run_forces(grasps, hand, workers) -> None:
     import multiprocessing
 
     groups: dict[str, list] = {}
     for g in grasps:
         groups.setdefault(g.object, []).append(g)
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        done = pool.map(_forces_group, list(groups.values()))
+        done = pool.map(_forces_group, [(gs, hand) for gs in groups.values()])
     rows = np.array([r for res in done for r in res], dtype=float)
     held = rows[:, 0] == 1
-    print("\nThe grip at the release (MANO-like hand, scripted, 0.3 kg; medians)")
+    print(f"\nThe grip at the release ({hand} hand, scripted, 0.3 kg; medians)")
     print("| | labels | contacts | sum of contact forces (N) | unbalanced share |")
     print("| --- | --- | --- | --- | --- |")
     for name, pick in (("held", held), ("dropped or slid", ~held)):
@@ -310,7 +312,8 @@ def main() -> int:
         if args.levers:
             _run_levers(grasps, broken, split, workers)
         if args.forces:
-            _run_forces(grasps, workers)
+            for hand in ("mano", "shadow") if args.hand == "both" else (args.hand,):
+                _run_forces(grasps, hand, workers)
         return 0
 
     def split_of(copies):
