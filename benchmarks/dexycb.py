@@ -187,29 +187,44 @@ def _run_levers(grasps, broken, split, workers) -> None:
     )
 
 
+#: A digit this close to the object at the reference is "on" it (the press's reach, m).
+_ON_OBJECT_M = 0.005
+
+
 def _forces_group(job):
-    """Worker: scripted episodes of one object's grasps; the grip at each release."""
+    """Worker: scripted episodes of one object's grasps; per grasp the verdict, the grip at
+    the release (contacts, sum of forces, unbalanced share) and per digit whether it is
+    within 5 mm of the object at the reference and whether it touches at the release."""
     import mujoco
 
     from semgrasp_env.controllers import ScriptedGrasp
+    from semgrasp_env.envs.grasp_close import HandChains, digit_contacts
     from semgrasp_env.envs.mano_lift import MANOLiftEnv
     from semgrasp_env.envs.shadow_lift import ShadowLiftEnv
     from semgrasp_env.scoring.episode import run_episode
+    from semgrasp_env.scoring.physical import PhysicalProbe
 
-    grasps, hand = job
-    env = (MANOLiftEnv if hand == "mano" else ShadowLiftEnv)(grasps=grasps, object_mass=0.3)
+    grasps, hand_name = job
+    env = (MANOLiftEnv if hand_name == "mano" else ShadowLiftEnv)(grasps=grasps, object_mass=0.3)
     policy = ScriptedGrasp(env)
+    probe = PhysicalProbe(env)
+    digit_of_link = {link: name for name, (links, _) in env.hand.digits.items() for link in links}
     out = []
     force = np.zeros(6)
     for i in range(len(grasps)):
+        scene, posed = probe.reference_data(i)
+        chains = HandChains(env.hand.digits, scene.link_of_geom, scene.hand_qpos,
+                            scene.hand_qvel, env.hand.coupled)  # fmt: skip
+        near = {name for name, c in digit_contacts(scene.model, posed, chains,
+                                                   scene.object_geoms).items()
+                if c.distance < _ON_OBJECT_M}  # fmt: skip
         held = bool(run_episode(env, policy, i, 0).success)
-        scene = env.placement(i).scene
         m, d = scene.model, scene.data
         mujoco.mj_setState(m, d, env.release_state.state, mujoco.mjtState.mjSTATE_INTEGRATION)
         mujoco.mj_forward(m, d)
         obj = {int(g) for g in scene.object_geoms}
         hand = {int(g) for g in np.flatnonzero(scene.link_of_geom >= 0)}
-        net, total, n = np.zeros(3), 0.0, 0
+        net, total, n, touching = np.zeros(3), 0.0, 0, set()
         for k in range(d.ncon):
             c = d.contact[k]
             g1, g2 = int(c.geom1), int(c.geom2)
@@ -220,7 +235,11 @@ def _forces_group(job):
             net += on_object
             total += float(np.linalg.norm(on_object))
             n += 1
-        out.append((held, n, total, float(np.linalg.norm(net)) / total if total > 0 else 1.0))
+            digit = digit_of_link.get(int(scene.link_of_geom[g2 if g1 in obj else g1]))
+            if digit is not None:
+                touching.add(digit)
+        share = float(np.linalg.norm(net)) / total if total > 0 else 1.0
+        out.append((held, n, total, share, near, touching))
     env.close()
     return out
 
@@ -233,7 +252,8 @@ def _run_forces(grasps, hand, workers) -> None:
         groups.setdefault(g.object, []).append(g)
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
         done = pool.map(_forces_group, [(gs, hand) for gs in groups.values()])
-    rows = np.array([r for res in done for r in res], dtype=float)
+    results = [r for res in done for r in res]
+    rows = np.array([r[:4] for r in results], dtype=float)
     held = rows[:, 0] == 1
     print(f"\nThe grip at the release ({hand} hand, scripted, 0.3 kg; medians)")
     print("| | labels | contacts | sum of contact forces (N) | unbalanced share |")
@@ -247,6 +267,21 @@ def _run_forces(grasps, hand, workers) -> None:
         pick = (rows[:, 3] >= lo) & (rows[:, 3] < hi)
         rate = f"{100 * rows[pick, 0].mean():.1f} %" if pick.any() else "-"
         print(f"| {lo:.1f}-{min(hi, 1.0):.1f} | {pick.sum()} | {rate} |")
+    digits = list(dict.fromkeys(d for r in results for d in sorted(r[4] | r[5])))
+    thumb_off = np.array(["thumb" not in r[4] for r in results])
+    if thumb_off.any() and (~thumb_off).any():
+        print(f"\nthumb more than {1000 * _ON_OBJECT_M:.0f} mm from the object at the "
+              f"reference: {thumb_off.sum()} labels, {100 * held[thumb_off].mean():.1f} % held "
+              f"(the others {100 * held[~thumb_off].mean():.1f} %)")  # fmt: skip
+    print(f"digits within {1000 * _ON_OBJECT_M:.0f} mm at the reference that no longer touch at "
+          "the release (held | dropped or slid):")  # fmt: skip
+    for digit in digits:
+        cells = []
+        for pick in (held, ~held):
+            on = [r for r, p in zip(results, pick, strict=True) if p and digit in r[4]]
+            lost = sum(digit not in r[5] for r in on)
+            cells.append(f"{lost} of {len(on)}")
+        print(f"  {digit:6s} {cells[0]:>10s} | {cells[1]}")
 
 
 def _merge(into: dict, ok: dict) -> None:
