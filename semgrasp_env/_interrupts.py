@@ -20,7 +20,8 @@ __all__ = ["deferred_interrupt"]
 
 @contextlib.contextmanager
 def deferred_interrupt() -> Iterator[None]:
-    """Hold SIGINT for the block; raise ``KeyboardInterrupt`` at its end if one came.
+    """Hold SIGINT for the block; raise ``KeyboardInterrupt`` at its end if one came, in
+    place of any exception the block raised (chained to it).
 
     Acts only in the main thread and only while Python's own SIGINT handler is installed
     (elsewhere signals are not delivered, or someone else handles them, e.g. a worker that
@@ -38,5 +39,5 @@ def deferred_interrupt() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
-    if received:
-        raise KeyboardInterrupt
+        if received:  # also when the block failed (a half-done import): Ctrl-C comes first
+            raise KeyboardInterrupt

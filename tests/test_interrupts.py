@@ -41,6 +41,17 @@ def test_the_guard_raises_the_interrupt_after_the_block():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+def test_a_block_that_fails_after_the_interrupt_ends_in_the_interrupt():
+    """A Ctrl-C swallowed by an import that then fails (trimesh's half-import raised a
+    TypeError) is what the user sees, not the TypeError."""
+    with pytest.raises(KeyboardInterrupt) as caught:
+        with deferred_interrupt():
+            _swallowing_import()
+            raise TypeError("unsupported operand type(s) for |")
+    assert isinstance(caught.value.__context__, TypeError)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 def test_the_guard_is_silent_without_an_interrupt_and_leaves_other_handlers_alone():
     with deferred_interrupt():
         pass
