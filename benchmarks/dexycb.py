@@ -134,22 +134,23 @@ def _lever_group(job):
     return out
 
 
-def _run_levers(grasps, broken, split, workers) -> None:
+def _per_object(worker, grasps, arg, workers) -> list[tuple]:
+    """``worker((grasps of one object, arg))`` -> one result per grasp, run for each object
+    in a spawned pool; returns (grasp, result) pairs, object by object."""
     import multiprocessing
 
-    by_object: dict[str, list] = {}
+    groups: dict[str, list] = {}
     for g in grasps:
-        by_object.setdefault(g.object, []).append(g)
+        groups.setdefault(g.object, []).append(g)
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        done = pool.map(worker, [(gs, arg) for gs in groups.values()])
+    return [pair for gs, res in zip(groups.values(), done, strict=True)
+            for pair in zip(gs, res, strict=True)]  # fmt: skip
 
+
+def _run_levers(grasps, broken, split, workers) -> None:
     def rate(batch, kwargs):
-        groups: dict[str, list] = {}
-        for g in batch:
-            groups.setdefault(g.object, []).append(g)
-        with multiprocessing.get_context("spawn").Pool(workers) as pool:
-            done = pool.map(_lever_group, [(gs, kwargs) for gs in groups.values()])
-        ok = {g.id: s for gs, res in zip(groups.values(), done, strict=True)
-              for g, s in zip(gs, res, strict=True)}  # fmt: skip
-        return ok
+        return {g.id: s for g, s in _per_object(_lever_group, batch, kwargs, workers)}
 
     print("\nLevers (MANO-like hand, scripted, 0.3 kg): success A / B / all (%)")
     print("| setting | labels | opened half way | wrist 3 cm back |")
@@ -245,14 +246,7 @@ def _forces_group(job):
 
 
 def _run_forces(grasps, hand, workers) -> None:
-    import multiprocessing
-
-    groups: dict[str, list] = {}
-    for g in grasps:
-        groups.setdefault(g.object, []).append(g)
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        done = pool.map(_forces_group, [(gs, hand) for gs in groups.values()])
-    results = [r for res in done for r in res]
+    results = [r for _g, r in _per_object(_forces_group, grasps, hand, workers)]
     rows = np.array([r[:4] for r in results], dtype=float)
     held = rows[:, 0] == 1
     print(f"\nThe grip at the release ({hand} hand, scripted, 0.3 kg; medians)")

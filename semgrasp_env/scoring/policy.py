@@ -209,9 +209,8 @@ def resolve_policy(policy: str | os.PathLike, hand: str) -> PolicySource:
 def policy_hand(source: PolicySource) -> str | None:
     """The hand a model was trained for, from its ``policy.json`` (written by ``semgrasp-env
     train``; beside the model or one folder up, as ``policies.load`` reads it) or else its
-    action size (MANO 51, Shadow 24), read from the
-    model's ``data`` member without loading torch; a selector's from its own file; None
-    when it cannot be told."""
+    action size (MANO 51, Shadow 24), read from the model's ``data`` member without loading
+    torch; a selector's from its own file; None when it cannot be told."""
     import json
     import zipfile
 
