@@ -146,7 +146,7 @@ def main() -> None:
         f"{'env steps/s':>12}"
     )
     shadow = None
-    for env_id in ("SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v1"):
+    for env_id in ("SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v2"):
         r = measure(env_id, args.episodes, args.repeats)
         shadow = r if "Shadow" in env_id else shadow
         print(
@@ -170,7 +170,7 @@ def main() -> None:
     peer_rate = p["steps"] * p["substeps"] / p["seconds"]
     print(
         f"\nper physics step (timestep {p['timestep']} s both): "
-        f"ShadowLift-v1 {shadow['env_rate']:.0f}/s (mujoco {mujoco.__version__}) vs "
+        f"ShadowLift-v2 {shadow['env_rate']:.0f}/s (mujoco {mujoco.__version__}) vs "
         f"HandManipulateBlock-v1 {peer_rate:.0f}/s (mujoco {p['mujoco']}, "
         f"{p['substeps']} substeps per step): ratio {shadow['env_rate'] / peer_rate:.2f}"
     )

@@ -16,6 +16,7 @@ from typing import Any
 import gymnasium as gym
 from semgrasp_env.policies.errors import ConfigError
 
+from semgrasp_env.envs import HAND_ENV_IDS
 from semgrasp_env.grasp import ReferenceGrasp
 
 __all__ = [
@@ -27,8 +28,6 @@ __all__ = [
     "make_vec_env",
 ]
 
-#: Gymnasium id of each hand's lift environment.
-HAND_ENV_IDS = {"mano": "SemGrasp/MANOLift-v1", "shadow": "SemGrasp/ShadowLift-v1"}
 
 VEC_ENVS = ("dummy", "subproc")
 

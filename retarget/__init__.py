@@ -16,7 +16,7 @@ violations, the iterations and an ``unreachable`` flag.
 """
 
 from semgrasp_env.retarget.api import retargeter, to_shadow, to_shadow_sequence
-from semgrasp_env.retarget.config import RetargetConfig
+from semgrasp_env.retarget.config import TIP_INSET_V1_M, RetargetConfig
 from semgrasp_env.retarget.contact_map import CONTACT_PARTS, ContactPart, mano_contacts
 from semgrasp_env.retarget.coupling import Coupling, coupling_from_model
 from semgrasp_env.retarget.coupling_limit import CouplingLimit
@@ -34,6 +34,7 @@ from semgrasp_env.retarget.solver import Retargeter
 __all__ = [
     "CONTACT_PARTS",
     "KEYPOINT_MAP",
+    "TIP_INSET_V1_M",
     "ContactPart",
     "Coupling",
     "CouplingLimit",

@@ -8,12 +8,17 @@ from typing import TYPE_CHECKING
 
 from semgrasp_env.retarget.errors import RetargetConfigError
 
-from semgrasp_env.shadow.constants import KEYPOINT_SITES
+from semgrasp_env.shadow.constants import KEYPOINT_SITES, PAD_TO_TIP_M
 
 if TYPE_CHECKING:
     from semgrasp_env.retarget.solver import Retargeter
 
-__all__ = ["RetargetConfig"]
+__all__ = ["TIP_INSET_V1_M", "RetargetConfig"]
+
+#: The fingertip insets of ``SemGrasp/ShadowLift-v1`` (the default before 0.3.0), metres:
+#: they kept the pad targets where the ``-v0`` MANO tips had put them when the tips
+#: moved out to the mesh's tip vertices.
+TIP_INSET_V1_M = (0.0242, 0.0116, 0.0187, 0.0185, 0.0118)
 
 
 @dataclass(frozen=True)
@@ -37,10 +42,13 @@ class RetargetConfig:
         wrist_weight: Weight of the wrist keypoint (per metre).
         palm_orientation_weight: Weight of the palm frame's orientation (per radian).
         tip_inset_m: Per finger (thumb, index, middle, ring, pinky): how far back from the
-            MANO tip keypoint, along the distal bone, the Shadow pad site is placed
-            (MANO tips, the mesh's tip vertices, are at the end of the finger, 22.8-38.2 mm
-            beyond the last joint; Shadow pad sites under the pad centre), metres. The
-            pad targets sit 14, 12, 13, 12 and 11 mm beyond the last MANO joint.
+            MANO tip keypoint, along the distal bone, the Shadow pad site is placed,
+            metres. MANO tips are the mesh's tip vertices, the end of the finger (22.8-38.2
+            mm beyond the last joint); the default, :data:`semgrasp_env.shadow.PAD_TO_TIP_M`
+            (15.2 mm for the thumb, 13.05 mm for the fingers), puts the end of each Shadow
+            fingertip there too. ``SemGrasp/ShadowLift-v1`` fits with
+            :data:`TIP_INSET_V1_M`, which left the Shadow thumb ending 9 mm short of the
+            MANO thumb (DexYCB labels, scripted: 55.1 % lifted against 69.7 %).
         limit_weight: Weight of the joint-limit loss (per radian beyond the margin);
             0 disables it.
         limit_margin_rad: The limit loss starts this far inside each joint's range
@@ -86,7 +94,7 @@ class RetargetConfig:
     knuckle_weight: float = 0.2
     wrist_weight: float = 0.3
     palm_orientation_weight: float = 0.01
-    tip_inset_m: tuple[float, float, float, float, float] = (0.0242, 0.0116, 0.0187, 0.0185, 0.0118)
+    tip_inset_m: tuple[float, float, float, float, float] = PAD_TO_TIP_M
     limit_weight: float = 0.2
     limit_margin_rad: float = 0.02
     coupling_weight: float = 1.0

@@ -28,7 +28,7 @@ from semgrasp_env.errors import ActionError, ConfigError, ResetNeededError, SemG
 from semgrasp_env.mano.model import ManoHandConfig
 
 GRASPS = REPO / "tests" / "data" / "can_power.json"
-MANO, SHADOW = "SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v1"
+MANO, SHADOW = "SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v2"
 
 
 @pytest.fixture(scope="module", params=[MANO, SHADOW])

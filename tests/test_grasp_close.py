@@ -201,7 +201,7 @@ def test_the_press_ramps_in_over_the_last_30_percent_of_the_close():
     assert schedules[-1]._fields[-1] == "press"  # v0's positional fields keep their places
 
 
-@pytest.mark.parametrize("env_id", ["SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v1"])
+@pytest.mark.parametrize("env_id", ["SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v2"])
 def test_digit_tables_name_the_joints_and_links_of_each_digit(env_id):
     env = gym.make(env_id)
     hand, scene = env.unwrapped.hand, env.unwrapped._scene

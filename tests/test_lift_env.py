@@ -18,7 +18,7 @@ from semgrasp_env.envs.physics import PhysicsConfig
 from semgrasp_env.errors import SemGraspError
 
 GRASPS = REPO / "tests" / "data" / "can_power.json"
-IDS = ["SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v1"]
+IDS = ["SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v2"]
 
 
 @pytest.fixture(scope="module", params=IDS)
@@ -278,12 +278,46 @@ def test_shadow_lift_hand_grip_settings():
     np.testing.assert_array_equal(kept.geom_condim, own.geom_condim)
     np.testing.assert_array_equal(kept.geom_friction, own.geom_friction)
 
-    env = gym.make("SemGrasp/ShadowLift-v1", grasps=str(GRASPS), finger_kp=2.0)
+    env = gym.make("SemGrasp/ShadowLift-v2", grasps=str(GRASPS), finger_kp=2.0)
     assert env.unwrapped.model.actuator_gainprm[6, 0] == 2.0
     env.close()
     for bad in ({"finger_kp": 0.0}, {"condim": 2}, {"torsional_friction": -1.0}):
         with pytest.raises(SemGraspError):
             ShadowLiftHand(**bad)
+
+
+@pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")
+def test_shadow_v1_keeps_its_fingertip_insets_and_v2_ends_the_tips_where_mano_does():
+    from semgrasp_env.retarget import TIP_INSET_V1_M, RetargetConfigError
+    from semgrasp_env.retarget.keypoint_map import targets_from_keypoints
+
+    from semgrasp_env.errors import ConfigError
+    from semgrasp_env.shadow import PAD_TO_TIP_M
+
+    v1 = gym.make("SemGrasp/ShadowLift-v1", grasps=str(GRASPS)).unwrapped
+    v2 = gym.make("SemGrasp/ShadowLift-v2", grasps=str(GRASPS)).unwrapped
+    assert v1.hand.retarget_config.tip_inset_m == TIP_INSET_V1_M
+    assert v2.hand.retarget_config is None  # the defaults
+    # v2's pad targets lie PAD_TO_TIP_M inside the MANO tips, so the Shadow tips end there.
+    from semgrasp_env.retarget import RetargetConfig
+
+    grasp = load_grasps(GRASPS)[0]
+    kp = grasp.keypoints()
+    pads = targets_from_keypoints(kp, RetargetConfig())[[4, 8, 12, 16, 20]]
+    np.testing.assert_allclose(np.linalg.norm(kp[[4, 8, 12, 16, 20]] - pads, axis=1),
+                               PAD_TO_TIP_M)  # fmt: skip
+    q1, q2 = v1.placement(0).reference.qpos, v2.placement(0).reference.qpos
+    assert np.abs(q1 - q2).max() > 0.01
+    clone = pickle.loads(pickle.dumps(v1))
+    assert clone.hand.retarget_config == v1.hand.retarget_config
+    np.testing.assert_array_equal(clone.placement(0).reference.qpos, q1)
+    for env in (v1, v2, clone):
+        env.close()
+    with pytest.raises(ConfigError, match="tip_insetm"):
+        gym.make("SemGrasp/ShadowLift-v2", grasps=str(GRASPS), retarget_kwargs={"tip_insetm": 0})
+    with pytest.raises(RetargetConfigError, match="tip_inset_m"):
+        gym.make("SemGrasp/ShadowLift-v2", grasps=str(GRASPS),
+                 retarget_kwargs={"tip_inset_m": [0.5] * 5})  # fmt: skip
 
 
 def test_actions_are_clipped_to_one_then_to_the_control_range(env):

@@ -13,7 +13,7 @@ from semgrasp_env.controllers import ScriptedGrasp
 from semgrasp_env.envs.randomization import DomainRandomization
 from semgrasp_env.errors import ConfigError
 
-IDS = ("SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v1")
+IDS = ("SemGrasp/MANOLift-v1", "SemGrasp/ShadowLift-v2")
 
 
 def _episode(env, seed: int, steps: int = 40):

@@ -133,6 +133,10 @@ def test_tip_pad_sites_sit_inside_the_distal_capsules(model):
         assert radius == pytest.approx(C.FINGERTIP_RADIUS_M[finger])
         local = model.site_pos[model.site(site).id] - model.geom_pos[caps[0]]
         assert abs(local[2]) <= model.geom_size[caps[0], 1] + radius
+        # The capsule's far end (axis along the body's z, unrotated) is PAD_TO_TIP_M out.
+        np.testing.assert_allclose(model.geom_quat[caps[0]], [1, 0, 0, 0])
+        end = model.geom_size[caps[0], 1] + radius - local[2]
+        assert end == pytest.approx(C.PAD_TO_TIP_M[C.FINGERS.index(finger)], abs=1e-6)
 
 
 def test_euler_helpers_match_scipy_and_invert():
@@ -251,7 +255,7 @@ def test_the_lift_retargets_with_the_object_only_when_asked(monkeypatch, with_ob
         return real(grasps, object=object, **kwargs)
 
     monkeypatch.setattr(retarget, "to_shadow", spy)
-    env = gym.make("SemGrasp/ShadowLift-v1", fit_with_object=with_object)
+    env = gym.make("SemGrasp/ShadowLift-v2", fit_with_object=with_object)
     env.unwrapped.placement(0)
     env.close()
     assert len(seen) == 1

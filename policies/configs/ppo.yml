@@ -1,7 +1,7 @@
 # PPO hyperparameters of the lift policies, in rl-baselines3-zoo's format (keyed by env id).
 # Used by `semgrasp-env train` (policies.train) and, unchanged, by
 #   python -m rl_zoo3.train --algo ppo --gym-packages semgrasp_env \
-#       --env SemGrasp/ShadowLift-v1 -conf policies/configs/ppo.yml
+#       --env SemGrasp/ShadowLift-v2 -conf policies/configs/ppo.yml
 # Episodes are 150 steps (3 s at 50 Hz); actions are residuals on the scripted targets.
 # Values: see docs/policies.md ("Training policies", "PPO on the data set") for the runs
 # behind them: 4 envs in a DummyVecEnv measured fastest on 2 cores; 5 epochs of 512-sample
@@ -36,5 +36,5 @@ SemGrasp/MANOLift-v1: &lift-defaults
   max_grad_norm: 0.5
   policy_kwargs: "dict(log_std_init=-3.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
 
-SemGrasp/ShadowLift-v1:
+SemGrasp/ShadowLift-v2:
   <<: *lift-defaults

@@ -30,7 +30,7 @@ def register(subparsers) -> None:
         help="train a PPO lift policy for the MANO or Shadow hand",
         description=(
             "Train a PPO lift policy (stable-baselines3) in SemGrasp/MANOLift-v1 or "
-            "SemGrasp/ShadowLift-v1 over a grasp file. DIR gets model.zip, "
+            "SemGrasp/ShadowLift-v2 over a grasp file. DIR gets model.zip, "
             "vecnormalize.pkl, policy.json, checkpoints/, best/ (best held-out success), "
             "eval/evaluations.npz, tb/ (TensorBoard: tensorboard --logdir DIR/tb) and "
             "monitor/. Load the result with semgrasp_env.policies.load(DIR) or score --policy DIR."
@@ -46,7 +46,7 @@ def register(subparsers) -> None:
         "--hand",
         required=True,
         choices=("mano", "shadow"),
-        help="hand to train: mano (SemGrasp/MANOLift-v1) or shadow (SemGrasp/ShadowLift-v1)",
+        help="hand to train: mano (SemGrasp/MANOLift-v1) or shadow (SemGrasp/ShadowLift-v2)",
     )
     parser.add_argument(
         "--grasps", required=True, metavar="GRASPS", help=f"training grasps: {GRASPS_HELP}"

@@ -239,6 +239,8 @@ class ShadowLiftHand(LiftHand):
             the model's (0.005).
         fit_with_object: Retarget with the contact stage on the object's hulls instead of
             from the keypoints alone.
+        retarget_config: The :class:`retarget.RetargetConfig` of the fits made here
+            (default: the defaults, as ``semgrasp-env retarget`` fits).
     """
 
     name = "shadow"
@@ -279,10 +281,12 @@ class ShadowLiftHand(LiftHand):
         condim: int | None = 4,
         torsional_friction: float | None = 0.01,
         fit_with_object: bool = False,
+        retarget_config=None,
     ) -> None:
         if not isinstance(fit_with_object, (bool, np.bool_)):
             raise SemGraspError(f"fit_with_object must be True or False, got {fit_with_object!r}")
         self.fit_with_object = bool(fit_with_object)
+        self.retarget_config = retarget_config
         if finger_kp is not None and not finger_kp > 0:
             raise SemGraspError(f"finger_kp must be > 0 N m/rad, got {finger_kp!r}")
         if condim not in (None, 1, 3, 4, 6):
@@ -336,7 +340,10 @@ class ShadowLiftHand(LiftHand):
         fit = self.fits.get(grasp.id)
         if fit is None:
             (fit,) = retarget_grasps(
-                [grasp], with_object=self.fit_with_object, assets={grasp.object: asset}
+                [grasp],
+                with_object=self.fit_with_object,
+                config=self.retarget_config,
+                assets={grasp.object: asset},
             )
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, np.asarray(R, dtype=float).ravel())

@@ -1,8 +1,15 @@
-"""``SemGrasp/ShadowLift-v1``: the lift test with the Shadow hand, retargeted from MANO."""
+"""``SemGrasp/ShadowLift-v2``: the lift test with the Shadow hand, retargeted from MANO.
+
+``SemGrasp/ShadowLift-v1`` is the same environment with the fingertip insets of version
+0.2 (``retarget_kwargs={"tip_inset_m": retarget.TIP_INSET_V1_M}``), kept so that its
+results can be reproduced.
+"""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
+from typing import Any
 
 from semgrasp_env.envs.hands import LiftHand, ShadowLiftHand
 from semgrasp_env.envs.lift_env import LiftEnv
@@ -32,6 +39,10 @@ class ShadowLiftEnv(LiftEnv):
         condim: Contact dimensionality of the hand's collision geoms; None keeps the model's.
         torsional_friction: Torsional friction of the hand's collision geoms (m); None keeps
             the model's.
+        retarget_kwargs: Fields of the :class:`retarget.RetargetConfig` of the fits made
+            on the fly (the fits in ``fits`` keep their own); None: the defaults, as
+            ``semgrasp-env retarget`` fits. Plain values (lists for tuples), so that
+            ``policy.json`` can record them.
         **kwargs: The other arguments of :class:`~semgrasp_env.envs.lift_env.LiftEnv`.
     """
 
@@ -44,9 +55,12 @@ class ShadowLiftEnv(LiftEnv):
         condim: int | None = 4,
         torsional_friction: float | None = 0.01,
         fit_with_object: bool = False,
+        retarget_kwargs: Mapping[str, Any] | None = None,
         **kwargs,
     ) -> None:
         check_kwargs(locals())  # fits and the grip settings; LiftEnv checks the rest
+        self._retarget_config = _retarget_config(retarget_kwargs)
+        self._retarget_kwargs = None if retarget_kwargs is None else dict(retarget_kwargs)
         self._fits_path = fits
         self._grip = {
             "finger_kp": finger_kp,
@@ -56,6 +70,7 @@ class ShadowLiftEnv(LiftEnv):
         }
         super().__init__(grasps, **kwargs)
         self._ezpickle_kwargs["fits"] = fits
+        self._ezpickle_kwargs["retarget_kwargs"] = self._retarget_kwargs
         self._ezpickle_kwargs.update(self._grip)
 
     def _make_hand(self) -> LiftHand:
@@ -64,4 +79,20 @@ class ShadowLiftEnv(LiftEnv):
             from semgrasp_env import retarget
 
             fits = {f.id: f for f in retarget.load_fits(self._fits_path)}
-        return ShadowLiftHand(fits, **self._grip)
+        return ShadowLiftHand(fits, retarget_config=self._retarget_config, **self._grip)
+
+
+def _retarget_config(kwargs: Mapping[str, Any] | None):
+    """The RetargetConfig of ``retarget_kwargs`` (lists become tuples), or None."""
+    if kwargs is None:
+        return None
+    from semgrasp_env import retarget
+    from semgrasp_env.errors import ConfigError
+
+    plain = {k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()}
+    try:
+        return retarget.RetargetConfig(**plain)
+    except TypeError as exc:  # an unknown field
+        raise ConfigError(
+            f"retarget_kwargs={dict(kwargs)!r}: {exc}; use fields of retarget.RetargetConfig"
+        ) from None

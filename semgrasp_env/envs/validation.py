@@ -155,7 +155,7 @@ _CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
         lambda v: v is None or isinstance(v, ManoHandConfig),
         "a semgrasp_env.mano.model.ManoHandConfig(...), or None for the measured defaults",
     ),
-    # ShadowLift-v1
+    # ShadowLift-v2
     "fits": (
         lambda v: v is None or isinstance(v, (str, os.PathLike)),
         "the path of a fits file written by `semgrasp-env retarget`, or None",
@@ -166,6 +166,10 @@ _CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
         "1, 3, 4 or 6, or None to keep the model's",
     ),
     "fit_with_object": (lambda v: isinstance(v, (bool, np.bool_)), "True or False"),
+    "retarget_kwargs": (
+        lambda v: v is None or (isinstance(v, Mapping) and all(isinstance(k, str) for k in v)),
+        "a dict of retarget.RetargetConfig fields, or None for the defaults",
+    ),
     "torsional_friction": (
         _optional(_real(0.0, low_open=False)),
         "a finite torsional friction >= 0 m, or None to keep the model's",

@@ -54,6 +54,7 @@ __all__ = [
     "NQ",
     "NU",
     "NV",
+    "PAD_TO_TIP_M",
     "PALM_BODY",
     "PALM_FRAME_SITE",
     "TIP_BODIES",
@@ -136,6 +137,10 @@ FINGERTIP_RADIUS_M = {
     "thumb": 0.00918, "index": 0.00705, "middle": 0.00705, "ring": 0.00705,
     "pinky": 0.00705,
 }  # fmt: skip
+#: How far the end of each distal collision capsule (the end of the fingertip) lies
+#: beyond the pad site along the distal axis, metres, finger order: the thumb's capsule
+#: ends 35.2 mm from its joint, the fingers' 31.05 mm; the pads are at 20 and 18 mm.
+PAD_TO_TIP_M = (0.01518, 0.01305, 0.01305, 0.01305, 0.01305)
 
 #: Shadow site matched to each of the 21 MANO keypoints, in keypoint order: joint centres
 #: (``kp_<keypoint>``) and, for the five tips, the pad sites ``TIP_SITES``.
