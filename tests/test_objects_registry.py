@@ -62,6 +62,36 @@ def test_register_refusals(tmp_path):
     assert load_object("u_twice").mesh.extents.max() == pytest.approx(0.12)
 
 
+def test_refresh_rewrites_stale_hulls_once(tmp_path, capsys):
+    from semgrasp_env.objects.registry import ensure_registered, refresh_object
+
+    _u_shape_mm(tmp_path / "u.stl")
+    old = dec.DecompositionConfig(threshold=0.2)  # as if made under older defaults
+    register_object(tmp_path / "u.stl", "u_old", scale=0.001, decomposition=old, progress=False)
+    folder = data_dir("objects") / "u_old"
+    assert load_object("u_old", progress=False).metadata["hull_origin"] != "file"  # stale
+    assert main(["objects", "refresh", "u_old", "--no-progress"]) == 0
+    assert "refreshed 'u_old'" in capsys.readouterr().out
+    meta = json.loads((folder / "meta.json").read_text())
+    assert meta["hulls"]["threshold"] == dec.DecompositionConfig().threshold
+    assert meta["mass"] == 0.3 and meta["source_scale"] == 0.001  # the rest is kept
+    fresh = load_object("u_old", progress=False)
+    assert fresh.metadata["hull_origin"] == "file"
+    assert meta["hulls"]["count"] == len(fresh.hulls)
+    assert refresh_object("u_old") is False
+    assert main(["objects", "refresh"]) == 0
+    assert "'u_old': hulls current" in capsys.readouterr().out
+    # Re-importing the same file refreshes stale hulls too.
+    register_object(tmp_path / "u.stl", "u_old", scale=0.001, decomposition=old,
+                    overwrite=True, progress=False)  # fmt: skip
+    assert ensure_registered(tmp_path / "u.stl", "u_old", mass=0.3, scale=0.001, progress=False)
+    assert load_object("u_old", progress=False).metadata["hull_origin"] == "file"
+    assert not ensure_registered(tmp_path / "u.stl", "u_old", mass=0.3, scale=0.001)
+    for bad, message in (("mug", "bundled object"), ("u_nope", "unknown object")):
+        assert main(["objects", "refresh", "u_old", bad]) == 2
+        assert message in capsys.readouterr().err
+
+
 def test_unknown_name_suggests():
     pattern = r"unknown object 'mgu' \(did you mean mug\?\).*objects add"
     with pytest.raises(AssetError, match=pattern):

@@ -1,4 +1,4 @@
-"""``semgrasp-env objects list|add|remove``: the bundled objects and the user registry."""
+"""``semgrasp-env objects list|add|refresh|remove``: the bundled objects and the user registry."""
 
 from __future__ import annotations
 
@@ -51,6 +51,22 @@ def register(subparsers) -> None:
     add.add_argument("--force", action="store_true", help="replace an object of that name")
     add_no_progress(add)
     add.set_defaults(run=handler(_add, add))
+
+    refresh = sub.add_parser(
+        "refresh",
+        help="re-decompose registered objects whose hulls are stale",
+        description=(
+            "Rewrite the convex hulls of registered objects made under other CoACD "
+            "parameters than this version's (e.g. the earlier 64-hull cap): until then "
+            "every fresh hull cache decomposes them again when they load. Objects whose "
+            "hulls are current are left as they are."
+        ),
+    )
+    refresh.add_argument(
+        "names", nargs="*", metavar="NAME", help="registered object names (default: all)"
+    )
+    add_no_progress(refresh)
+    refresh.set_defaults(run=handler(_refresh, refresh))
 
     remove = sub.add_parser(
         "remove",
@@ -115,6 +131,28 @@ def _add(args: argparse.Namespace) -> int:
           f"{len(asset.hulls)} convex hulls")  # fmt: skip
     for repair in asset.metadata.get("source_repairs", []):
         print(f"  repaired: {repair}")
+    return 0
+
+
+def _refresh(args: argparse.Namespace) -> int:
+    from semgrasp_env.errors import AssetError
+    from semgrasp_env.objects import refresh_object
+    from semgrasp_env.objects.registry import bundled_names, object_info, registered_names
+
+    names = list(dict.fromkeys(args.names)) or registered_names()
+    for name in names:  # all checked first: a bad name refreshes nothing
+        if name in bundled_names():
+            raise AssetError(f"{name!r} is a bundled object; only registered objects can be "
+                             "refreshed (bundled hulls ship with the package)")  # fmt: skip
+        object_info(name)
+    if not names:
+        print("no registered objects")
+    for name in names:
+        if refresh_object(name, progress=not args.no_progress):
+            count = object_info(name)["hulls"]["count"]
+            print(f"refreshed {name!r}: {count} convex hulls")
+        else:
+            print(f"{name!r}: hulls current")
     return 0
 
 

@@ -37,6 +37,7 @@ __all__ = [
     "object_info",
     "object_names",
     "read_mesh",
+    "refresh_object",
     "register_object",
     "save_hulls",
 ]
@@ -56,6 +57,7 @@ _LAZY = {
     "read_mesh": "mesh_io",
     "load_object": "registry",
     "object_info": "registry",
+    "refresh_object": "registry",
     "register_object": "registry",
     "add_to_spec": "body",
 }
@@ -70,7 +72,12 @@ if TYPE_CHECKING:  # pragma: no cover
         save_hulls,
     )
     from semgrasp_env.objects.mesh_io import load_mesh, read_mesh
-    from semgrasp_env.objects.registry import load_object, object_info, register_object
+    from semgrasp_env.objects.registry import (
+        load_object,
+        object_info,
+        refresh_object,
+        register_object,
+    )
 
 
 def __getattr__(name: str):

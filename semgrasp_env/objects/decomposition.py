@@ -84,7 +84,8 @@ Caps: at most :data:`MAX_HULLS` hulls per object (CoACD merges the closest piece
 that) and :data:`MAX_HULL_VERTICES` vertices per hull (CoACD decimates each hull); both
 keep MuJoCo's convex collision (GJK/EPA on hull vertices) fast. An object registered under
 an earlier cap keeps its ``hulls.npz``; loading it decomposes it again under today's
-parameters once (then from the cache).
+parameters in each fresh cache until ``semgrasp-env objects refresh``
+(:func:`~semgrasp_env.objects.registry.refresh_object`) rewrites them.
 """
 
 from __future__ import annotations

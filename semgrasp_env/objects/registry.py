@@ -45,6 +45,7 @@ __all__ = [
     "ensure_registered",
     "load_object",
     "object_info",
+    "refresh_object",
     "register_object",
     "registered_names",
 ]
@@ -194,6 +195,47 @@ def _stored_hulls(folder: Path, meta: dict, mesh, config: DecompositionConfig) -
     return hulls
 
 
+def refresh_object(name: str, *, progress: bool = True) -> bool:
+    """Re-decompose a registered object whose stored hulls are stale.
+
+    An object registered under other decomposition parameters than today's defaults (e.g.
+    under the 64-hull cap ``MAX_HULLS`` had before it became 256) keeps its
+    ``hulls.npz``: :func:`load_object` then decomposes its mesh again in every fresh hull
+    cache. This rewrites the object's ``hulls.npz`` and the ``hulls`` entry of its
+    ``meta.json`` under the default :class:`DecompositionConfig`; the mesh, mass, parts
+    and everything else stay. Each file is replaced atomically, hulls first.
+
+    Args:
+        name: A registered object's name.
+        progress: Show progress while CoACD runs.
+
+    Returns:
+        True if the hulls were rewritten, False if they were current.
+
+    Raises:
+        AssetError: A bundled object (``assets/objects/generate.py`` regenerates those), an
+            unknown name, an unreadable mesh or a failed decomposition.
+    """
+    if name in bundled_names():
+        raise AssetError(f"{name!r} is a bundled object; its hulls ship with the package "
+                         "(assets/objects/generate.py regenerates them)")  # fmt: skip
+    meta = object_info(name)  # unknown names: AssetError with close matches
+    folder = Path(meta["folder"])
+    mesh = read_mesh(folder / meta.get("mesh", "mesh.obj"))
+    config = DecompositionConfig()
+    if _stored_hulls(folder, meta, mesh, config) is not None:
+        return False
+    hulls = decompose(mesh, config, progress=progress, label=name)
+    file = (meta.get("hulls") or {}).get("file", "hulls.npz")
+    save_hulls(folder / file, hulls)
+    stored = {k: v for k, v in meta.items() if k not in ("origin", "folder")}
+    stored["hulls"] = {"file": file, "count": len(hulls.hulls), **hulls.params}
+    tmp = folder / "meta.json.tmp"
+    tmp.write_text(json.dumps(stored, indent=2) + "\n")
+    tmp.replace(folder / "meta.json")
+    return True
+
+
 def register_object(
     mesh_path: str | Path,
     name: str,
@@ -293,9 +335,10 @@ def ensure_registered(
 ) -> bool:
     """Register ``mesh_path`` as ``name`` unless it is registered already from that file.
 
-    A registered object whose source file (by content) and scale match is kept; if only
-    its mass differs, its meta.json is rewritten with the new mass (no decomposition).
-    Otherwise the mesh is (re-)registered, its hulls coming from the cache when known.
+    A registered object whose source file (by content) and scale match is kept; if its
+    mass differs, its meta.json is rewritten with the new mass, and stale hulls are
+    refreshed (:func:`refresh_object`). Otherwise the mesh is (re-)registered, its hulls
+    coming from the cache when known.
 
     Args:
         mesh_path: The mesh file.
@@ -320,15 +363,15 @@ def ensure_registered(
             meta.get("source_sha256") == _file_sha256(source) and meta.get("source_scale") == scale
         )
         if same:
-            if meta.get("mass") == float(mass):
-                return False
-            folder = Path(meta["folder"])
-            stored = {k: v for k, v in meta.items() if k not in ("origin", "folder")}
-            stored["mass"] = float(mass)
-            tmp = folder / "meta.json.tmp"
-            tmp.write_text(json.dumps(stored, indent=2) + "\n")
-            tmp.replace(folder / "meta.json")
-            return True
+            changed = meta.get("mass") != float(mass)
+            if changed:
+                folder = Path(meta["folder"])
+                stored = {k: v for k, v in meta.items() if k not in ("origin", "folder")}
+                stored["mass"] = float(mass)
+                tmp = folder / "meta.json.tmp"
+                tmp.write_text(json.dumps(stored, indent=2) + "\n")
+                tmp.replace(folder / "meta.json")
+            return refresh_object(name, progress=progress) or changed
     register_object(source, name, scale=scale, mass=mass, category=category, overwrite=True,
                     progress=progress)  # fmt: skip
     return True
