@@ -28,7 +28,10 @@ implementation.
    (``semgrasp_env.envs.hands.retarget_grasps``) without and with the contact stage, measured
    against the objects' hulls: how many MANO contacts (parts within 3 mm) end with their
    Shadow links within 1 mm of the surface, penetration, fingertip error where the digit's
-   distal part is not in contact, ms per grasp. ``--lift`` adds the scripted Shadow lift of
+   distal part is not in contact, ms per grasp; and the contacts the Shadow hand can reach
+   alone (each part's contact task the only one, weight 20, 16 iterations, ends within 1
+   mm), the issue's denominator, with the share of them the stage puts within 1 mm.
+   ``--lift`` adds the scripted Shadow lift of
    both fits (0.3 kg) on the labels and on the bundled default set.
 5. Sequences (``--sequence RECORDING``: dex-retargeting's ``example/profiling/
    human_joint_right.pkl``, 621 frames of a right hand): ``retarget.to_shadow_sequence``
@@ -156,6 +159,26 @@ def _contact_figures(fits) -> dict:
     }
 
 
+def _reachable_alone(grasps, fits, assets) -> tuple[np.ndarray, np.ndarray]:
+    """Per MANO contact of ``fits``: can the Shadow hand put that part alone within 1 mm of
+    the surface (its contact task the only one active, weight 20, 16 iterations), and did
+    the fit put it there? The denominator of the issue's ">= 90 % of the contacts the
+    Shadow hand can reach"."""
+    from semgrasp_env.retarget import as_signed_distance
+
+    solver = RetargetConfig(contact_weight=20.0, contact_iterations=16).build()
+    reach, within = [], []
+    for g, fit in zip(grasps, fits, strict=True):
+        sdf = as_signed_distance([np.asarray(h.vertices) for h in assets[g.object].hulls])
+        for part in np.flatnonzero(fit.contacts):
+            only = np.zeros_like(fit.contacts)
+            only[part] = True
+            alone = solver.fit(g.keypoints(), sdf, contacts=only)
+            reach.append(abs(alone.contact_gaps[part]) <= 0.001)
+            within.append(abs(fit.contact_gaps[part]) <= 0.001)
+    return np.array(reach), np.array(within)
+
+
 def dexycb_section(labels: Path, meshes: Path, lift: bool, workers: int | None) -> None:
     from semgrasp_env import score_grasps
     from semgrasp_env.envs.hands import retarget_grasps
@@ -182,6 +205,14 @@ def dexycb_section(labels: Path, meshes: Path, lift: bool, workers: int | None) 
         "   <=1mm: MANO contacts whose Shadow links end within 1 mm of the surface (all "
         "contacts, reachable or not); >1mm in: deeper than 1 mm; pen: deepest probe, mm; "
         "free tip: fingertips whose distal phalanx is not in contact, mm"
+    )
+    t0 = time.perf_counter()
+    reach, within = _reachable_alone(grasps, fits, assets)
+    print(
+        f"   reachable alone: {100 * reach.mean():.1f} % of the {reach.size} contacts (the "
+        "part's own contact task, weight 20, 16 iterations, ends within 1 mm); the contact "
+        f"stage puts {100 * within[reach].mean():.1f} % of those within 1 mm "
+        f"({time.perf_counter() - t0:.0f} s)"
     )
     print(
         "   targets: <=1mm >= 90 % of reachable contacts, pen p95 <= 2 mm, free tip <= 5 mm, "

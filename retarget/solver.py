@@ -237,6 +237,7 @@ class Retargeter:
         *,
         grasp_id: str | None = None,
         object_name: str | None = None,
+        contacts: ArrayLike | None = None,
     ) -> ShadowFit:
         """Fit one grasp.
 
@@ -246,15 +247,28 @@ class Retargeter:
                 penetration loss; see :func:`retarget.geometry.as_signed_distance`.
             grasp_id: Stored in the result.
             object_name: Stored in the result.
+            contacts: With ``sdf``: which of the 16 MANO parts
+                (:data:`retarget.CONTACT_PARTS` order) the contact stage puts on the
+                surface, (16,) bools; default: those the keypoints put within
+                ``contact_threshold_m`` (:func:`retarget.mano_contacts`).
 
         Returns:
             The fit; never raises for unreachable targets.
 
         Raises:
-            RetargetInputError: For malformed keypoints.
+            RetargetInputError: For malformed keypoints or contacts.
         """
         kp = check_keypoints(keypoints, batched=False)
-        return self._fit(kp, sdf, None, grasp_id, object_name)
+        if contacts is not None:
+            contacts = np.asarray(contacts)
+            if contacts.shape != (len(CONTACT_PARTS),) or contacts.dtype != bool:
+                raise RetargetInputError(
+                    f"contacts must be {len(CONTACT_PARTS)} bools (retarget.CONTACT_PARTS "
+                    f"order), got {contacts.dtype} {contacts.shape}"
+                )
+            if sdf is None:
+                raise RetargetInputError("contacts need the object: pass sdf as well")
+        return self._fit(kp, sdf, None, grasp_id, object_name, contacts)
 
     def _fit(
         self,
@@ -263,9 +277,11 @@ class Retargeter:
         previous: NDArray[np.float64] | None,
         grasp_id: str | None,
         object_name: str | None,
+        contacts: NDArray[np.bool_] | None = None,
     ) -> ShadowFit:
         """Fit validated keypoints; ``previous`` (object-frame qpos) warm-starts the solve
-        and anchors the velocity task (sequences)."""
+        and anchors the velocity task (sequences); ``contacts`` overrides the MANO
+        contacts found from the keypoints."""
         cfg = self.config
         targets = targets_from_keypoints(kp, cfg)
         r_w, p_w = self.initial_wrist(kp)
@@ -283,10 +299,11 @@ class Retargeter:
                 self.velocity_task.set_target(start)
                 tasks = [*tasks, self.velocity_task]
         iterations, failed = self._iterate(tasks, cfg.max_iterations)
-        contacts = gaps = None
+        gaps = None
         penetration = 0.0
         if sdf is not None:
-            contacts = mano_contacts(kp, sdf, cfg.contact_threshold_m)
+            if contacts is None:
+                contacts = mano_contacts(kp, sdf, cfg.contact_threshold_m)
             self._set_object(transformed(sdf, r_w, p_w), contacts)
             if cfg.contact_iterations and not failed:
                 stage = [*tasks, self.penetration_task, self.contact_task]

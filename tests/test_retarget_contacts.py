@@ -7,7 +7,12 @@ import itertools
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from semgrasp_env.retarget import CONTACT_PARTS, RetargetConfig, RetargetConfigError
+from semgrasp_env.retarget import (
+    CONTACT_PARTS,
+    RetargetConfig,
+    RetargetConfigError,
+    RetargetInputError,
+)
 from semgrasp_env.retarget.contact_map import mano_contacts, mano_part_gaps
 from semgrasp_env.retarget.samples import natural_mano_grasps
 from semgrasp_env.retarget.tasks import ContactTask, PenetrationTask
@@ -128,6 +133,23 @@ def test_the_contact_stage_puts_contact_links_on_the_surface():
     measured = RetargetConfig(contact_iterations=0).build().fit(k, sdf)
     np.testing.assert_allclose(measured.qpos, solver.fit(k).qpos, atol=1e-12)
     assert measured.contacts.any()
+
+
+def test_given_contacts_replace_the_ones_the_keypoints_find():
+    kp, _, _ = natural_mano_grasps(1, seed=0)
+    sdf = retarget.as_signed_distance(_box_around(kp[0]))
+    solver = retarget.retargeter()
+    found = solver.fit(kp[0], sdf).contacts
+    only = np.zeros(len(CONTACT_PARTS), dtype=bool)
+    only[np.flatnonzero(found)[0]] = True
+    fit = solver.fit(kp[0], sdf, contacts=only)
+    np.testing.assert_array_equal(fit.contacts, only)
+    part = np.flatnonzero(only)[0]
+    assert abs(fit.contact_gaps[part]) <= 0.001  # alone, it ends within 1 mm of the surface
+    with pytest.raises(RetargetInputError, match="16 bools"):
+        solver.fit(kp[0], sdf, contacts=[True] * 3)
+    with pytest.raises(RetargetInputError, match="pass sdf"):
+        solver.fit(kp[0], contacts=only)
 
 
 def test_contact_config_is_validated():
