@@ -27,8 +27,8 @@ Faults:
   resumes. A cluster this call started goes with it (Ray's own process reaper); on an
   existing cluster the tasks of a dead driver are cancelled by Ray.
 - Ctrl-C: the caller's alone (the tasks ignore SIGINT, as the local pool's workers do):
-  the pending tasks are cancelled, a local instance this call started is stopped, and
-  the results so far are kept.
+  a local instance this call started is stopped (which ends its tasks), the pending tasks
+  on a cluster that outlives the call are cancelled, and the results so far are kept.
 """
 
 from __future__ import annotations
@@ -341,12 +341,16 @@ class RayPool:
                         ]
                     yield from records
         finally:
-            # Tasks left (Ctrl-C, or the caller stopped reading): ask Ray to cancel them.
-            # Not force=True: killing a worker that is replying can crash the driver's core
-            # worker; leaving the cluster (our own instance stops) ends them anyway.
-            for ref in running:
-                with contextlib.suppress(Exception):
-                    ray.cancel(ref, force=False)
+            # Tasks left (Ctrl-C, or the caller stopped reading). On an instance this pool
+            # started, leaving it (__exit__) ends them; cancelling them first races with
+            # their replies and can crash the driver's core worker (Ray 2.61: "Check
+            # failed: ... Tried to complete task that was not pending", seen in 1 of ~10
+            # Ctrl-Cs on a loaded machine; force=True did it more often). On a cluster
+            # that outlives this call, ask Ray to cancel them.
+            if not self._started:
+                for ref in running:
+                    with contextlib.suppress(Exception):
+                        ray.cancel(ref, force=False)
 
 
 def _last_line(exc: BaseException) -> str:
