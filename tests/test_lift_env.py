@@ -286,6 +286,18 @@ def test_shadow_lift_hand_grip_settings():
             ShadowLiftHand(**bad)
 
 
+def test_registering_the_ids_does_not_import_the_retargeter():
+    """``import semgrasp_env`` registers every id without mink (the retargeter loads with
+    the first Shadow fit)."""
+    import subprocess
+    import sys
+
+    code = "import sys, semgrasp_env; print('mink' in sys.modules, 'SemGrasp/ShadowLift-v1' in "
+    code += "__import__('gymnasium').registry)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]
+
+
 @pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")
 def test_shadow_v1_keeps_its_fingertip_insets_and_v2_ends_the_tips_where_mano_does():
     from semgrasp_env.retarget import TIP_INSET_V1_M, RetargetConfigError
@@ -297,6 +309,10 @@ def test_shadow_v1_keeps_its_fingertip_insets_and_v2_ends_the_tips_where_mano_do
     v1 = gym.make("SemGrasp/ShadowLift-v1", grasps=str(GRASPS)).unwrapped
     v2 = gym.make("SemGrasp/ShadowLift-v2", grasps=str(GRASPS)).unwrapped
     assert v1.hand.retarget_config.tip_inset_m == TIP_INSET_V1_M
+    from semgrasp_env.envs import ENV_KWARGS
+
+    v1_kwargs = ENV_KWARGS["SemGrasp/ShadowLift-v1"]["retarget_kwargs"]
+    assert tuple(v1_kwargs["tip_inset_m"]) == TIP_INSET_V1_M
     assert v2.hand.retarget_config is None  # the defaults
     # v2's pad targets lie PAD_TO_TIP_M inside the MANO tips, so the Shadow tips end there.
     from semgrasp_env.retarget import RetargetConfig

@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from semgrasp_env.retarget.config import TIP_INSET_V1_M
-
 __all__ = ["ENV_IDS", "ENV_KWARGS", "HAND_ENV_IDS", "MAX_EPISODE_STEPS"]
 
 #: TimeLimit of the registered ids; the default protocol ends after 150 steps.
@@ -31,9 +29,13 @@ ENV_IDS = {
 #: The newest lift environment of each hand (what scoring and training make).
 HAND_ENV_IDS = {"mano": "SemGrasp/MANOLift-v1", "shadow": "SemGrasp/ShadowLift-v2"}
 
-#: Constructor arguments an id registers beyond its class's defaults.
+#: Constructor arguments an id registers beyond its class's defaults. (The -v1 insets are
+#: ``retarget.TIP_INSET_V1_M``, written out so that registering the ids does not import
+#: the retargeter and mink; a test checks they agree.)
 ENV_KWARGS = {
-    "SemGrasp/ShadowLift-v1": {"retarget_kwargs": {"tip_inset_m": list(TIP_INSET_V1_M)}},
+    "SemGrasp/ShadowLift-v1": {
+        "retarget_kwargs": {"tip_inset_m": [0.0242, 0.0116, 0.0187, 0.0185, 0.0118]}
+    },
 }
 
 for _id, _entry in ENV_IDS.items():
