@@ -23,6 +23,7 @@ objects), scores it through ``score_grasps`` (the CLI's path) and prints, side b
     .venv/bin/python benchmarks/dexycb.py --hand mano --policy scripted --no-broken
     .venv/bin/python benchmarks/dexycb.py --levers      # what each setting of v1 buys
     .venv/bin/python benchmarks/dexycb.py --forces      # the grip at the release
+    .venv/bin/python benchmarks/dexycb.py --insets      # Shadow fingertip insets
 
 ``--levers`` runs the scripted MANO-like hand (0.3 kg) with one setting of the ``-v1``
 physics or close turned back at a time (and the broken copies for the ones that repair
@@ -34,6 +35,13 @@ at the release (the lift's own ``ReleaseState``, the object still held by the we
 label the hand-object contacts, the sum of their forces and the share of it that does not
 cancel out (|net force| / sum of |forces|: 0 for a balanced squeeze, 1 when every digit
 pushes the same way), each against the verdict.
+
+``--insets`` runs the scripted Shadow hand (0.3 kg) under the retargeter's fingertip insets
+(``RetargetConfig.tip_inset_m``, through ``ShadowLiftEnv(retarget_kwargs=...)``): those of
+``-v1``, the thumb's swept from 24.2 to 10 mm with the fingers' as in ``-v1``, and those of
+``-v2`` (``shadow.PAD_TO_TIP_M``, the Shadow fingertip ending where MANO's does) with and
+without a 10 mm thumb; labels and broken copies, each for split A / B / all, and the
+per-label best of the settings (an oracle).
 
 Objects are registered in the user registry (``$SEMGRASP_ENV_DATA``); the first run
 decomposes the 20 YCB meshes (minutes), later runs reuse them.
@@ -278,6 +286,51 @@ def _run_forces(grasps, hand, workers) -> None:
         print(f"  {digit:6s} {cells[0]:>10s} | {cells[1]}")
 
 
+def _inset_settings() -> list[tuple[str, list[float]]]:
+    from semgrasp_env.retarget import TIP_INSET_V1_M
+
+    from semgrasp_env.shadow import PAD_TO_TIP_M
+
+    v1_fingers, v2_fingers = list(TIP_INSET_V1_M[1:]), list(PAD_TO_TIP_M[1:])
+    rows = [("-v1 (thumb 24.2 mm)", list(TIP_INSET_V1_M))]
+    for thumb in (0.020, 0.0175, PAD_TO_TIP_M[0], 0.0125, 0.010):
+        rows.append((f"-v1 fingers, thumb {1000 * thumb:.2f} mm", [thumb, *v1_fingers]))
+    rows.append(("-v2 (PAD_TO_TIP_M, the default)", list(PAD_TO_TIP_M)))
+    rows.append(("-v2 fingers, thumb 10.00 mm", [0.010, *v2_fingers]))
+    return rows
+
+
+def _run_insets(grasps, broken, split, out, workers, with_broken) -> None:
+    from semgrasp_env import score_grasps
+
+    sets = [("labels", grasps)]
+    if with_broken:
+        sets += list(broken.items())
+    print("\nScripted Shadow hand, 0.3 kg, by fingertip insets (success A / B / all, %)")
+    print("| insets | " + " | ".join(name for name, _ in sets) + " |")
+    print("| --- |" + " --- |" * len(sets))
+    best: dict[str, bool] = {}
+    for k, (name, insets) in enumerate(_inset_settings()):
+        cells = []
+        for set_name, batch in sets:
+            folder = out / f"insets-{k}-{set_name.replace(' ', '_')}"
+            kwargs = {"object_mass": 0.3, "retarget_kwargs": {"tip_inset_m": insets}}
+            score_grasps(batch, folder, hand="shadow", policy="scripted", workers=workers,
+                         metrics=False, pictures=0, env_kwargs=kwargs, progress=False)  # fmt: skip
+            lines = (folder / "results.jsonl").read_text().splitlines()
+            records = [r for r in map(json.loads, lines) if r["status"] == "scored"]
+            if set_name == "labels":
+                _merge(best, {r["id"]: bool(r["success"]) for r in records})
+                cells.append(_cell(records, split))
+            else:
+                by_source = {c.id: g.id for c, g in zip(batch, grasps, strict=True)}
+                halves = [{c for c, g in by_source.items() if g in ids} for ids in split]
+                cells.append(_cell(records, halves))
+        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+    oracle = 100 * np.mean(list(best.values()))
+    print(f"per-label best of these settings (an oracle): {oracle:.1f} %")
+
+
 def _merge(into: dict, ok: dict) -> None:
     for key, held in ok.items():
         into[key] = into.get(key, False) or bool(held)
@@ -303,6 +356,7 @@ def main() -> int:
     parser.add_argument("--out", default=None, help="keep the grasp file and scoring folders")
     parser.add_argument("--levers", action="store_true", help="the v1 settings one at a time")
     parser.add_argument("--forces", action="store_true", help="the grip at the release")
+    parser.add_argument("--insets", action="store_true", help="Shadow fingertip insets")
     args = parser.parse_args()
 
     labels = Path(args.labels)
@@ -333,6 +387,10 @@ def main() -> int:
         "opened half way": perturb(grasps, finger_open=0.5, seed=0),
         "wrist 3 cm back": perturb(grasps, translation_m=0.03, direction="back", seed=0),
     }
+
+    if args.insets:
+        _run_insets(grasps, broken, split, out, args.workers, not args.no_broken)
+        return 0
 
     if args.levers or args.forces:
         import os
