@@ -317,18 +317,28 @@ def _run_insets(grasps, broken, split, out, workers, with_broken) -> None:
             kwargs = {"object_mass": 0.3, "retarget_kwargs": {"tip_inset_m": insets}}
             score_grasps(batch, folder, hand="shadow", policy="scripted", workers=workers,
                          metrics=False, pictures=0, env_kwargs=kwargs, progress=False)  # fmt: skip
-            lines = (folder / "results.jsonl").read_text().splitlines()
-            records = [r for r in map(json.loads, lines) if r["status"] == "scored"]
+            records = _scored(folder)
             if set_name == "labels":
                 _merge(best, {r["id"]: bool(r["success"]) for r in records})
                 cells.append(_cell(records, split))
             else:
-                by_source = {c.id: g.id for c, g in zip(batch, grasps, strict=True)}
-                halves = [{c for c, g in by_source.items() if g in ids} for ids in split]
-                cells.append(_cell(records, halves))
+                cells.append(_cell(records, _split_of(batch, grasps, split)))
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
     oracle = 100 * np.mean(list(best.values()))
     print(f"per-label best of these settings (an oracle): {oracle:.1f} %")
+
+
+def _scored(folder: Path) -> list[dict]:
+    """The scored records of a scoring folder's results.jsonl."""
+    lines = (folder / "results.jsonl").read_text().splitlines()
+    return [r for r in map(json.loads, lines) if r["status"] == "scored"]
+
+
+def _split_of(copies, grasps, split) -> list[set[str]]:
+    """The split of broken ``copies`` (one per grasp, in order): each copy goes with the
+    half of the grasp it was made from."""
+    by_source = {c.id: g.id for c, g in zip(copies, grasps, strict=True)}
+    return [{c for c, g in by_source.items() if g in ids} for ids in split]
 
 
 def _merge(into: dict, ok: dict) -> None:
@@ -403,10 +413,6 @@ def main() -> int:
                 _run_forces(grasps, hand, workers)
         return 0
 
-    def split_of(copies):
-        by_source = {c.id: g.id for c, g in zip(copies, grasps, strict=True)}
-        return [{c for c, g in by_source.items() if g in ids} for ids in split]
-
     hands = ("mano", "shadow") if args.hand == "both" else (args.hand,)
     policies = ("scripted", "ppo") if args.policy == "both" else (args.policy,)
     rows = []
@@ -420,7 +426,7 @@ def main() -> int:
             if not args.no_broken:
                 for label, copies in broken.items():
                     runs.append((label + ", 0.3 kg", copies, {"object_mass": 0.3},
-                                 split_of(copies)))  # fmt: skip
+                                 _split_of(copies, grasps, split)))  # fmt: skip
             for label, batch, env_kwargs, halves in runs:
                 metrics = policy == "scripted" and label == "labels, 0.3 kg"
                 t0 = time.perf_counter()
@@ -429,8 +435,7 @@ def main() -> int:
                     batch, folder, hand=hand, policy=name, workers=args.workers,
                     metrics=metrics, pictures=0, env_kwargs=env_kwargs, progress=False,
                 )  # fmt: skip
-                lines = (folder / "results.jsonl").read_text().splitlines()
-                records = [r for r in map(json.loads, lines) if r["status"] == "scored"]
+                records = _scored(folder)
                 if metrics and hand == "mano":
                     d = [r["displacement_cm"] for r in records if r.get("displacement_cm")]
                     displacement = np.percentile(d, [25, 50, 75]) if d else None

@@ -167,13 +167,16 @@ def _reachable_alone(grasps, fits, assets) -> tuple[np.ndarray, np.ndarray]:
     from semgrasp_env.retarget import as_signed_distance
 
     solver = RetargetConfig(contact_weight=20.0, contact_iterations=16).build()
+    sdfs = {
+        name: as_signed_distance([np.asarray(h.vertices) for h in asset.hulls])
+        for name, asset in assets.items()
+    }
     reach, within = [], []
     for g, fit in zip(grasps, fits, strict=True):
-        sdf = as_signed_distance([np.asarray(h.vertices) for h in assets[g.object].hulls])
         for part in np.flatnonzero(fit.contacts):
             only = np.zeros_like(fit.contacts)
             only[part] = True
-            alone = solver.fit(g.keypoints(), sdf, contacts=only)
+            alone = solver.fit(g.keypoints(), sdfs[g.object], contacts=only)
             reach.append(abs(alone.contact_gaps[part]) <= 0.001)
             within.append(abs(fit.contact_gaps[part]) <= 0.001)
     return np.array(reach), np.array(within)

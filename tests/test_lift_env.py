@@ -300,23 +300,20 @@ def test_registering_the_ids_does_not_import_the_retargeter():
 
 @pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")
 def test_shadow_v1_keeps_its_fingertip_insets_and_v2_ends_the_tips_where_mano_does():
-    from semgrasp_env.retarget import TIP_INSET_V1_M, RetargetConfigError
+    from semgrasp_env.retarget import TIP_INSET_V1_M, RetargetConfig, RetargetConfigError
     from semgrasp_env.retarget.keypoint_map import targets_from_keypoints
 
+    from semgrasp_env.envs import ENV_KWARGS
     from semgrasp_env.errors import ConfigError
     from semgrasp_env.shadow import PAD_TO_TIP_M
 
     v1 = gym.make("SemGrasp/ShadowLift-v1", grasps=str(GRASPS)).unwrapped
     v2 = gym.make("SemGrasp/ShadowLift-v2", grasps=str(GRASPS)).unwrapped
     assert v1.hand.retarget_config.tip_inset_m == TIP_INSET_V1_M
-    from semgrasp_env.envs import ENV_KWARGS
-
     v1_kwargs = ENV_KWARGS["SemGrasp/ShadowLift-v1"]["retarget_kwargs"]
     assert tuple(v1_kwargs["tip_inset_m"]) == TIP_INSET_V1_M
     assert v2.hand.retarget_config is None  # the defaults
     # v2's pad targets lie PAD_TO_TIP_M inside the MANO tips, so the Shadow tips end there.
-    from semgrasp_env.retarget import RetargetConfig
-
     grasp = load_grasps(GRASPS)[0]
     kp = grasp.keypoints()
     pads = targets_from_keypoints(kp, RetargetConfig())[[4, 8, 12, 16, 20]]

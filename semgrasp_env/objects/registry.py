@@ -228,12 +228,19 @@ def refresh_object(name: str, *, progress: bool = True) -> bool:
     hulls = decompose(mesh, config, progress=progress, label=name)
     file = (meta.get("hulls") or {}).get("file", "hulls.npz")
     save_hulls(folder / file, hulls)
+    _rewrite_meta(meta, hulls={"file": file, "count": len(hulls.hulls), **hulls.params})
+    return True
+
+
+def _rewrite_meta(meta: dict[str, Any], **fields: Any) -> None:
+    """Replace (atomically) the meta.json that :func:`object_info` read as ``meta``, with
+    ``fields`` changed."""
+    folder = Path(meta["folder"])
     stored = {k: v for k, v in meta.items() if k not in ("origin", "folder")}
-    stored["hulls"] = {"file": file, "count": len(hulls.hulls), **hulls.params}
+    stored.update(fields)
     tmp = folder / "meta.json.tmp"
     tmp.write_text(json.dumps(stored, indent=2) + "\n")
     tmp.replace(folder / "meta.json")
-    return True
 
 
 def register_object(
@@ -365,12 +372,7 @@ def ensure_registered(
         if same:
             changed = meta.get("mass") != float(mass)
             if changed:
-                folder = Path(meta["folder"])
-                stored = {k: v for k, v in meta.items() if k not in ("origin", "folder")}
-                stored["mass"] = float(mass)
-                tmp = folder / "meta.json.tmp"
-                tmp.write_text(json.dumps(stored, indent=2) + "\n")
-                tmp.replace(folder / "meta.json")
+                _rewrite_meta(meta, mass=float(mass))
             return refresh_object(name, progress=progress) or changed
     register_object(source, name, scale=scale, mass=mass, category=category, overwrite=True,
                     progress=progress)  # fmt: skip
