@@ -9,6 +9,7 @@ verdicts on the same grasps differ (McNemar's exact test).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -18,6 +19,7 @@ from typing import Any, NamedTuple
 from semgrasp_env.policies.environment import load_grasp_set, make_env
 from semgrasp_env.policies.errors import ConfigError
 
+from semgrasp_env._threads import torch_threads
 from semgrasp_env.grasp import ReferenceGrasp
 
 __all__ = [
@@ -203,7 +205,9 @@ def evaluate(
             policy.check_env(env)
     outcomes = []
     start = time.perf_counter()
-    try:
+    # One torch thread: a small MLP gains nothing from more and loses several times its
+    # speed to them when anything else runs on the machine (semgrasp_env._threads).
+    with torch_threads(1), contextlib.closing(env):
         for i in tqdm(range(len(grasp_set)), desc=f"{hand} {label}", disable=not progress):
             obs, _ = env.reset(seed=seed + i, options={"grasp_index": i})
             total, steps, done, info = 0.0, 0, False, {}
@@ -226,8 +230,6 @@ def evaluate(
                     steps=steps,
                 )
             )
-    finally:
-        env.close()
     return EvalResult(label, hand, tuple(outcomes), time.perf_counter() - start)
 
 

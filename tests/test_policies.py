@@ -145,6 +145,30 @@ def test_evaluate_and_compare_side_by_side(run_dir, grasp_pair):
     assert 0 <= lo <= cmp.policy.success_rate <= hi <= 1
 
 
+def test_evaluate_runs_the_policy_on_one_torch_thread(run_dir, grasp_pair):
+    """A small MLP on several threads is several times slower beside any other work."""
+    import torch
+
+    policy = policies.load(run_dir)
+    seen = []
+
+    class Recording:
+        hand = "mano"
+
+        def predict(self, obs, deterministic=True):
+            seen.append(torch.get_num_threads())
+            return policy.predict(obs, deterministic=deterministic)
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        result = policies.evaluate(Recording(), grasp_pair[1])
+        assert result.n == 1 and seen and set(seen) == {1}
+        assert torch.get_num_threads() == 2  # put back afterwards
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_resume_continues_the_run_and_its_learning_curve(run_dir, tmp_path, grasp_pair):
     import shutil
 

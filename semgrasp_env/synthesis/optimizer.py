@@ -49,9 +49,8 @@ of palm directions and positions.
 
 from __future__ import annotations
 
-import contextlib
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -59,6 +58,7 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from semgrasp_env._threads import torch_threads
 from semgrasp_env.errors import SemGraspError
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.mano.constants import JOINT_RANGES, REST_JOINTS
@@ -209,18 +209,6 @@ class SynthesisResult(NamedTuple):
     seconds: float
 
 
-@contextlib.contextmanager
-def _torch_threads(n: int) -> Iterator[None]:
-    import torch
-
-    old = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
-
-
 class GraspSynthesizer:
     """Optimises MANO-like hand grasps on objects (see the module docstring for the energy).
 
@@ -274,7 +262,7 @@ class GraspSynthesizer:
         tried = np.zeros(2)  # power, precision candidates
         passed = np.zeros(2)
         candidates = 0
-        with _torch_threads(1):
+        with torch_threads(1):
             torch.manual_seed(seed)
             hull_pts, hull_n = _hull_samples(target.mesh, rng)
             handle_pts, handle_n = _handle_samples(target)
