@@ -37,6 +37,7 @@ def ship(
     best: bool = False,
     dest: str | os.PathLike | None = None,
     heldout_fits: str | os.PathLike | None = None,
+    notes: list[str] | tuple[str, ...] = (),
 ) -> Path:
     """Copy a run's policy into ``dest`` (default: the shipped folder of ``hand``).
 
@@ -49,6 +50,8 @@ def ship(
             instead of the final ``model.zip``.
         dest: Target folder (tests, or shipping elsewhere).
         heldout_fits: Shadow only: fits of the held-out grasps.
+        notes: Lines added to the card's training notes (and to ``policy.json``'s
+            ``notes``), e.g. figures measured elsewhere and the command that gave them.
 
     Returns:
         The folder written.
@@ -64,6 +67,7 @@ def ship(
     if policy.hand != hand:
         raise ConfigError(f"{run} holds a {policy.hand} policy, not {hand}")
     meta = dict(policy.metadata)
+    meta["notes"] = [*meta.get("notes", []), *notes]
     train = train if train is not None else (meta.get("grasps") or {}).get("path")
     comparisons = [compare(policy, heldout, label="held-out", fits=heldout_fits)]
     if train is not None and Path(train).is_file():
@@ -150,11 +154,15 @@ def main(argv=None) -> int:
     parser.add_argument("--train", type=Path, default=None, help="training grasps")
     parser.add_argument("--best", action="store_true", help="ship best/best_model.zip")
     parser.add_argument("--heldout-fits", type=Path, default=None)
+    parser.add_argument(
+        "--note", action="append", default=[], metavar="TEXT",
+        help="a line for the model card's notes (repeatable)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     try:
         dest = ship(
             args.run, args.hand, heldout=args.heldout, train=args.train, best=args.best,
-            heldout_fits=args.heldout_fits,
+            heldout_fits=args.heldout_fits, notes=args.note,
         )  # fmt: skip
     except SemGraspError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -249,17 +249,18 @@ def test_ship_writes_a_loadable_policy_with_a_model_card(run_dir, grasp_pair, tm
     from semgrasp_env.policies.shipping import ship
 
     _, heldout = grasp_pair
-    dest = ship(run_dir, "mano", heldout=heldout, dest=tmp_path / "mano")
+    dest = ship(run_dir, "mano", heldout=heldout, dest=tmp_path / "mano", notes=["seen on X"])
     for name in (layout.MODEL, layout.VECNORMALIZE, layout.METADATA, layout.EVALUATIONS):
         assert (dest / name).is_file(), name
     card = (dest / "MODEL_CARD.md").read_text()
     assert "semgrasp-env train --hand mano" in card  # the command to reproduce
     assert "held-out" in card and "training" in card and "1,024" in card
+    assert "- note: seen on X" in card
     shipped = policies.load(dest)
     obs = np.linspace(-1, 1, shipped.model.observation_space.shape[0])
     np.testing.assert_array_equal(shipped(obs), policies.load(run_dir)(obs))
     meta = json.loads((dest / layout.METADATA).read_text())
-    assert meta["evaluation"]["held-out"]["n"] == 1
+    assert meta["evaluation"]["held-out"]["n"] == 1 and meta["notes"] == ["seen on X"]
     with pytest.raises(ConfigError, match="not shadow"):
         ship(run_dir, "shadow", heldout=heldout, dest=tmp_path / "shadow")
 
