@@ -184,7 +184,10 @@ def test_objects_errors_name_the_flags(tmp_path, capsys):
     assert main(["objects", "remove", "mm_box"]) == 0
 
 
-def test_objects_remove(tmp_path, capsys):
+def test_objects_remove(tmp_path, capsys, monkeypatch):
+    # A registry of its own: the message lists every registered object, and other tests'
+    # objects in the session's registry would be listed too.
+    monkeypatch.setenv("SEMGRASP_ENV_DATA", str(tmp_path / "data"))
     _box_mm(tmp_path / "box.stl")
     for name in ("rm_a", "rm_b"):
         argv = ["objects", "add", str(tmp_path / "box.stl"), "--name", name, "--scale", "0.001"]
