@@ -259,7 +259,11 @@ def main() -> int:
             a, b, p = mcnemar_p(ok, scripted)
             margin = (a - b) / len(test)
             meta = json.loads((Path(run) / "policy.json").read_text())
-            steps = int(meta.get("timesteps") or 0)
+            steps, wall = int(meta.get("timesteps") or 0), meta.get("wall_time_s")
+            latest = layout.latest_checkpoint(run)
+            if not meta.get("complete") and latest is not None:  # stopped: its last checkpoint
+                record = json.loads(layout.checkpoint_record(latest).read_text())
+                steps, wall = int(record["timesteps"]), record["wall_time_s"]
             source = run_source(run)  # the model evaluated above
             chosen = (
                 steps
@@ -271,8 +275,9 @@ def main() -> int:
                 met = met and np.mean(list(ok.values())) >= np.mean(list(union.values()))
             print(
                 f"  vs scripted: {100 * margin:+.1f} points (only PPO {a}, only scripted {b}; "
-                f"McNemar p = {p:.3g}); checkpoint of {chosen:,} steps, run {steps:,} steps in "
-                f"{meta.get('wall_time_s') or float('nan'):.0f} s; target "
+                f"McNemar p = {p:.3g}); checkpoint of {chosen:,} steps, run "
+                f"{'' if meta.get('complete') else 'stopped at '}{steps:,} steps in "
+                f"{wall or float('nan'):.0f} s; target "
                 f"{'MET' if met else 'NOT met'}"
             )
         if not args.no_broken:
