@@ -242,10 +242,13 @@ def test_a_ctrl_c_python_could_not_raise_is_delivered_again(monkeypatch, capsys)
 
     monkeypatch.setattr(objects_cli, "_list", run)
     before = sys.unraisablehook
+    # Python's handler, as under a terminal: a job a non-interactive shell puts in the
+    # background starts with SIGINT ignored, and an ignored SIGINT is delivered to no one.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         assert main(["objects", "list"]) == 130
-    finally:  # main ignores SIGINT after one; the later tests need Python's handler
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+    finally:  # main ignores SIGINT after one; the later tests need the handler they had
+        signal.signal(signal.SIGINT, previous)
     err = capsys.readouterr().err
     assert "Exception ignored" not in err and "KeyboardInterrupt" not in err
     assert err.strip() == "semgrasp-env objects: interrupted"
