@@ -260,8 +260,8 @@ def main() -> int:
             margin = (a - b) / len(test)
             meta = json.loads((Path(run) / "policy.json").read_text())
             steps, wall = int(meta.get("timesteps") or 0), meta.get("wall_time_s")
-            latest = layout.latest_checkpoint(run)
-            if not meta.get("complete") and latest is not None:  # stopped: its last checkpoint
+            if not meta.get("complete") and (latest := layout.latest_checkpoint(run)):
+                # stopped before its end: the steps and wall time of its last checkpoint
                 record = json.loads(layout.checkpoint_record(latest).read_text())
                 steps, wall = int(record["timesteps"]), record["wall_time_s"]
             source = run_source(run)  # the model evaluated above
