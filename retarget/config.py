@@ -60,8 +60,11 @@ class RetargetConfig:
             constraint (exact: the tendon length is linear in the joints).
         posture_weight: Weight of the posture regulariser pulling the finger joints to
             the relaxed hand, each at the middle of its range (per radian).
-        penetration_weight: Weight of the contact stage's penetration loss (per metre of
-            depth beyond what a link may reach into the object).
+        penetration_weight: Weight of the contact stage's penetration loss on the links
+            off the object's contacts (per metre of depth beyond their clearance).
+        contact_penetration_weight: Weight of the penetration loss on the contact links
+            (per metre of depth beyond ``contact_allowance_m``): every probe of a contact
+            link is pushed out, not only the closest one the contact task drives.
         penetration_clearance_m: How far links off the object's contacts keep clear of
             its surface in the contact stage, metres.
         contact_weight: Weight of the contact task (per metre of gap error): the links
@@ -74,6 +77,18 @@ class RetargetConfig:
             contact (:mod:`retarget.contact_map`), metres.
         contact_iterations: Iteration budget of the contact stage (it runs after the
             keypoint fit, only when an object is given); 0 skips it.
+        contact_step: Fraction of each Gauss-Newton step the contact stage takes, in
+            (0, 1]. The hulls' distance is piecewise linear and the penetration loss a
+            hinge, so full steps overshoot and the stage oscillates about the surface
+            (DexYCB labels, 16 iterations: 84.5 % of the reachable contacts within 1 mm
+            with full steps, 87.1 % with half ones, before the weights of the default).
+        contact_wrist_weight: Weight of the wrist's change during the contact stage (per
+            radian; per metre for its translation), anchoring it where the keypoint fit
+            put it; 0 (the default) lets the stage move it. The stage otherwise moves the
+            wrist to get the hand out of DexYCB labels (a median 1 cm and 14 degrees where
+            the lift holds them); at 10 it puts fewer contacts on the surface (85.8 % of
+            the reachable ones within 1 mm against 88.8 %) and the scripted Shadow lift
+            holds more of the labels (66.5 % against 63.0 %; keypoints only: 69.7 %).
         velocity_weight: Sequences (:meth:`Retargeter.fit_sequence`): weight of each
             joint's change from the previous frame (per radian; per metre for the wrist
             translation).
@@ -101,12 +116,15 @@ class RetargetConfig:
     hard_coupling: bool = True
     posture_weight: float = 1e-3
     penetration_weight: float = 2.0
+    contact_penetration_weight: float = 20.0
     penetration_clearance_m: float = 0.001
-    contact_weight: float = 5.0
-    contact_target_m: float = -0.0005
-    contact_allowance_m: float = 0.001
+    contact_weight: float = 10.0
+    contact_target_m: float = 0.0
+    contact_allowance_m: float = 0.0005
     contact_threshold_m: float = 0.003
-    contact_iterations: int = 8
+    contact_iterations: int = 16
+    contact_step: float = 0.5
+    contact_wrist_weight: float = 0.0
     velocity_weight: float = 0.03
     max_iterations: int = 8
     step_tol_rad: float = 1e-3
@@ -129,6 +147,11 @@ class RetargetConfig:
                     raise RetargetConfigError(
                         "RetargetConfig.contact_target_m must be in [-0.002, 0.001] m "
                         f"(negative presses in), got {value!r}"
+                    )
+            elif f.name == "contact_step":
+                if not _finite_number(value) or not 0.0 < value <= 1.0:
+                    raise RetargetConfigError(
+                        f"RetargetConfig.contact_step must be in (0, 1], got {value!r}"
                     )
             elif f.name == "hard_coupling":
                 if not isinstance(value, bool):

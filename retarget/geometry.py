@@ -86,27 +86,46 @@ class HullSDF:
 
     def __call__(self, points: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
         p = np.asarray(points, dtype=float)
-        best_d = np.full(p.shape[0], np.inf)
-        best_n = np.zeros((p.shape[0], 3))
+        rows = np.arange(p.shape[0])
         offset = p[:, None, :] - self.spheres[None, :, :3]
         reach = np.linalg.norm(offset, axis=2)
         bound = reach - self.spheres[None, :, 3]  # (K, H): distance to each bounding sphere
-        for h, eq in enumerate(self.equations):
-            near = np.flatnonzero(bound[:, h] < self.exact_within_m)
-            far = np.flatnonzero((bound[:, h] >= self.exact_within_m) & (bound[:, h] < best_d))
-            if far.size:
-                best_d[far] = bound[far, h]
-                best_n[far] = offset[far, h] / reach[far, h, None]
-            if near.size == 0:
-                continue
-            vals = p[near] @ eq[:, :3].T + eq[:, 3]
+        near = bound < self.exact_within_m
+        # Far hulls: the nearest bounding sphere; near hulls: their planes, where closer.
+        far = np.where(near, np.inf, bound)
+        h = np.argmin(far, axis=1)
+        best_d = far[rows, h]
+        best_n = np.zeros((p.shape[0], 3))
+        some = np.isfinite(best_d)  # a hull outside exact_within_m, beyond its sphere
+        best_n[some] = offset[rows[some], h[some]] / reach[rows[some], h[some], None]
+        for hull in np.flatnonzero(near.any(axis=0)):
+            eq = self.equations[hull]
+            idx = np.flatnonzero(near[:, hull])
+            vals = p[idx] @ eq[:, :3].T + eq[:, 3]
             face = np.argmax(vals, axis=1)
-            d = vals[np.arange(near.size), face]
-            closer = d < best_d[near]
-            rows = near[closer]
-            best_d[rows] = d[closer]
-            best_n[rows] = eq[face[closer], :3]
+            d = vals[np.arange(idx.size), face]
+            closer = d < best_d[idx]
+            best_d[idx[closer]] = d[closer]
+            best_n[idx[closer]] = eq[face[closer], :3]
         return best_d, best_n
+
+    def near_hulls(self, points: ArrayLike, within_m: float) -> NDArray[np.int_]:
+        """Indices of the hulls whose bounding sphere lies within ``within_m`` of any of
+        ``points`` (K, 3)."""
+        p = np.asarray(points, dtype=float)
+        gap = np.linalg.norm(p[:, None, :] - self.spheres[None, :, :3], axis=2)
+        return np.flatnonzero((gap - self.spheres[None, :, 3] < within_m).any(axis=0))
+
+    def subset(self, hulls: ArrayLike) -> HullSDF:
+        """The union of some of the hulls (indices into :attr:`equations`).
+
+        Wherever the points whose distance is wanted have only these hulls within
+        :attr:`exact_within_m`, the subset gives the same distances below that as the whole.
+        """
+        idx = np.asarray(hulls, dtype=int).ravel()
+        if idx.size == 0:
+            raise RetargetInputError("HullSDF.subset needs at least one hull")
+        return HullSDF(equations=[self.equations[h] for h in idx], spheres=self.spheres[idx])
 
     def transformed(self, rotation: ArrayLike, translation: ArrayLike) -> HullSDF:
         """The same hulls seen from a frame F where ``x_object = R x_F + t``."""

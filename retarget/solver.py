@@ -24,8 +24,10 @@ Per grasp (see :meth:`Retargeter.fit`):
    (:class:`retarget.tasks.ContactTask`: the Shadow links standing for those parts end at
    ``contact_target_m`` from the surface) and the penetration loss
    (:class:`retarget.tasks.PenetrationTask`: contact links may reach
-   ``contact_allowance_m`` into the object, the others keep ``penetration_clearance_m``
-   clear of it), while the keypoint tasks keep the rest of the grasp.
+   ``contact_allowance_m`` into the object, weighted ``contact_penetration_weight``; the
+   others keep ``penetration_clearance_m`` clear of it, weighted ``penetration_weight``),
+   while the keypoint tasks keep the rest of the grasp. Each of these iterations takes
+   ``contact_step`` of its Gauss-Newton step (full steps oscillate about the surface).
 5. The wrist pose is mapped back to the object frame.
 
 Unreachable targets never raise: the fit reports its residuals and the flag.
@@ -45,7 +47,7 @@ from semgrasp_env.retarget.coupling import coupling_from_model
 from semgrasp_env.retarget.coupling_limit import CouplingLimit
 from semgrasp_env.retarget.errors import RetargetInputError
 from semgrasp_env.retarget.fit import ShadowFit
-from semgrasp_env.retarget.geometry import SignedDistance, transformed
+from semgrasp_env.retarget.geometry import HullSDF, SignedDistance, transformed
 from semgrasp_env.retarget.keypoint_map import keypoint_weights, targets_from_keypoints
 from semgrasp_env.retarget.tasks import (
     ContactTask,
@@ -60,6 +62,13 @@ from semgrasp_env.shadow.constants import NQ, PALM_FRAME_SITE, WRIST_BODY
 from semgrasp_env.shadow.frames import palm_frame, wrist_pose, wrist_qpos
 
 __all__ = ["Retargeter", "check_keypoints", "limit_violation"]
+
+# The contact stage works on the hulls whose bounding sphere lies within this of a probe at
+# its start (a fraction of an object's hulls; HullSDF.subset): distances below
+# HullSDF.exact_within_m (2 cm) are those of the whole object for probes that move less than
+# the 3 cm difference. Where the stage moved the hand near a hull left out (a wrist turn can
+# swing a probe further), the fit's gaps and penetration are measured on the whole object.
+_STAGE_REACH_M = 0.05
 
 
 def check_keypoints(keypoints: ArrayLike, *, batched: bool) -> NDArray[np.float64]:
@@ -159,6 +168,9 @@ class Retargeter:
         self.velocity_task = mink.PostureTask(
             self.model, cost=np.full(self.model.nv, config.velocity_weight)
         )
+        wrist_cost = np.zeros(self.model.nv)
+        wrist_cost[wrist_dofs] = config.contact_wrist_weight
+        self.wrist_task = mink.PostureTask(self.model, cost=wrist_cost)
         self.tasks: list[mink.Task] = [self.keypoint_task, self.palm_task, self.posture_task]
         if config.limit_weight > 0:
             self.tasks.append(
@@ -304,11 +316,20 @@ class Retargeter:
         if sdf is not None:
             if contacts is None:
                 contacts = mano_contacts(kp, sdf, cfg.contact_threshold_m)
-            self._set_object(transformed(sdf, r_w, p_w), contacts)
+            local = transformed(sdf, r_w, p_w)
+            near = self._near_hulls(local, _STAGE_REACH_M)
+            self._set_object(local if near is None else local.subset(near), contacts)
             if cfg.contact_iterations and not failed:
                 stage = [*tasks, self.penetration_task, self.contact_task]
-                more, failed = self._iterate(stage, cfg.contact_iterations)
+                if cfg.contact_wrist_weight > 0:
+                    self.wrist_task.set_target(configuration.q)
+                    stage.append(self.wrist_task)
+                more, failed = self._iterate(stage, cfg.contact_iterations, cfg.contact_step)
                 iterations += more
+            if near is not None:
+                now = self._near_hulls(local, local.exact_within_m)
+                if not np.isin(now, near).all():  # the hand moved near a hull left out
+                    self.penetration_task.set_sdf(local)
             gaps = self.contact_task.part_gaps(configuration)
             penetration = self.penetration_task.depth(configuration)
             self.penetration_task.set_sdf(None)
@@ -335,6 +356,15 @@ class Retargeter:
             contact_gaps=gaps,
         )
 
+    def _near_hulls(self, sdf: SignedDistance, within_m: float) -> NDArray[np.int_] | None:
+        """The hulls of a :class:`HullSDF` within ``within_m`` of the hand's probes at the
+        current configuration (None for other signed distances, which are used whole)."""
+        if not isinstance(sdf, HullSDF):
+            return None
+        probes = self.penetration_task.probe_positions(self.configuration)
+        near = sdf.near_hulls(probes, within_m)
+        return near if near.size else np.array([0])
+
     def _set_object(self, sdf: SignedDistance, contacts: NDArray[np.bool_]) -> None:
         """Arm the contact stage: the object (solve frame) and its contact parts."""
         cfg = self.config
@@ -343,10 +373,14 @@ class Retargeter:
         self.penetration_task.set_allowance(
             np.where(on, cfg.contact_allowance_m, -cfg.penetration_clearance_m)
         )
+        self.penetration_task.set_weights(
+            np.where(on, cfg.contact_penetration_weight, cfg.penetration_weight)
+        )
         self.contact_task.set_active(contacts)
 
-    def _iterate(self, tasks: list[mink.Task], budget: int) -> tuple[int, bool]:
-        """Run up to ``budget`` IK iterations; return (iterations, whether the QP failed)."""
+    def _iterate(self, tasks: list[mink.Task], budget: int, step: float = 1.0) -> tuple[int, bool]:
+        """Run up to ``budget`` IK iterations, each taking ``step`` of its Gauss-Newton step;
+        return (iterations, whether the QP failed)."""
         cfg = self.config
         configuration = self.configuration
         for i in range(budget):
@@ -361,8 +395,8 @@ class Retargeter:
                 )
             except mink.NoSolutionFound:
                 return i, True
-            configuration.integrate_inplace(v, 1.0)
-            if np.max(np.abs(v)) < cfg.step_tol_rad:
+            configuration.integrate_inplace(v, step)
+            if step * np.max(np.abs(v)) < cfg.step_tol_rad:
                 return i + 1, False
         return budget, False
 

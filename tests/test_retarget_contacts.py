@@ -119,13 +119,13 @@ def test_the_contact_stage_puts_contact_links_on_the_surface():
         depth_free = solver.penetration_task.depth_of(free.qpos, sdf)
         assert depth_free > 0.015
         assert fit.penetration < 0.5 * depth_free
-        error = np.abs(fit.contact_gaps[fit.contacts] + 0.0005)  # from the 0.5 mm target
+        error = np.abs(fit.contact_gaps[fit.contacts] - solver.config.contact_target_m)
         assert np.median(error) < 0.003
         errors.extend(error)
         np.testing.assert_allclose(
             fit.penetration, solver.penetration_task.depth_of(fit.qpos, sdf), atol=1e-9
         )
-    # Over the three boxes (one box's median is 2.25 mm: 8 iterations converge slowly).
+    # Over the three boxes (one box's median alone is above 1 mm).
     assert np.median(errors) < 0.002
     # Without contact iterations the stage only measures.
     k = kp[0]
@@ -155,8 +155,12 @@ def test_given_contacts_replace_the_ones_the_keypoints_find():
 def test_contact_config_is_validated():
     for bad in (
         {"contact_target_m": 0.01},
-        {"contact_allowance_m": 0.0001},  # less than the 0.5 mm the contacts press in
+        # less than the 0.5 mm the contacts press in
+        {"contact_target_m": -0.0005, "contact_allowance_m": 0.0001},
         {"contact_iterations": -1},
+        {"contact_step": 0.0},
+        {"contact_step": 1.5},
+        {"contact_penetration_weight": -1.0},
         {"velocity_weight": -1.0},
     ):
         with pytest.raises(RetargetConfigError):
@@ -260,3 +264,56 @@ def test_hull_distance_skips_far_hulls_with_a_lower_bound():
     np.testing.assert_allclose(sdf(face)[0], [0.005, 0.01, 0.015], atol=1e-12)
     moved = sdf.transformed(np.eye(3), shift)  # x_object = x_F + shift
     np.testing.assert_allclose(moved(face - shift)[0], sdf(face)[0], atol=1e-12)
+
+
+def test_the_contact_stage_takes_the_configured_fraction_of_each_step():
+    """One contact iteration with contact_step=0.5 lands half way along the full step (the
+    wrist slides and hinges integrate linearly)."""
+    kp, _, _ = natural_mano_grasps(1, seed=0)
+    sdf = retarget.as_signed_distance(_box_around(kp[0]))
+    fits = {
+        (iters, step): RetargetConfig(contact_iterations=iters, contact_step=step)
+        .build()
+        .fit(kp[0], sdf)
+        .qpos
+        for iters, step in ((0, 1.0), (1, 1.0), (1, 0.5))
+    }
+    start, full, half = fits[0, 1.0], fits[1, 1.0], fits[1, 0.5]
+    assert np.abs(full - start).max() > 1e-3  # the step moves the hand
+    np.testing.assert_allclose(half[6:], 0.5 * (start[6:] + full[6:]), atol=1e-9)
+
+
+def test_hull_subsets_keep_the_distances_near_their_hulls():
+    """HullSDF.near_hulls / subset: for points whose every hull within exact_within_m is
+    kept, the subset's distances and normals are the whole union's."""
+    rng = np.random.default_rng(0)
+    centres = rng.uniform(-0.2, 0.2, size=(12, 3))
+    cube = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * 0.01
+    sdf = retarget.HullSDF([cube * rng.uniform(0.5, 2.0) + c for c in centres])
+    points = centres[:3, None, :] + rng.normal(scale=0.02, size=(3, 40, 3))
+    points = points.reshape(-1, 3)
+    near = sdf.near_hulls(points, 0.05)
+    assert 3 <= near.size < len(centres)
+    part = sdf.subset(near)
+    d, n = sdf(points)
+    d_part, n_part = part(points)
+    exact = d < sdf.exact_within_m
+    assert exact.sum() > 50
+    np.testing.assert_array_equal(d_part[exact], d[exact])
+    np.testing.assert_array_equal(n_part[exact], n[exact])
+    assert np.all(d_part >= d)  # leaving hulls out never brings the surface closer
+    with pytest.raises(retarget.RetargetInputError):
+        sdf.subset([])
+
+
+def test_the_wrist_weight_anchors_the_wrist_during_the_contact_stage():
+    kp, _, _ = natural_mano_grasps(2, seed=0)
+    moved = {}
+    for weight in (0.0, 10.0):
+        solver = RetargetConfig(contact_wrist_weight=weight).build()
+        for k in kp:
+            sdf = retarget.as_signed_distance(_box_around(k))
+            start = solver.fit(k).qpos[:6]  # the keypoint fit the stage starts from
+            moved.setdefault(weight, []).append(np.abs(solver.fit(k, sdf).qpos[:6] - start).max())
+    assert max(moved[0.0]) > 5e-3  # the stage moves the wrist to get the hand out of the box
+    assert all(a < 0.5 * b for a, b in zip(moved[10.0], moved[0.0], strict=True))

@@ -90,6 +90,7 @@ class PenetrationTask(mink.Task):
         if self.k == 0:
             raise RetargetConfigError("the hand model has no collision capsules or boxes")
         super().__init__(cost=np.full(self.k, float(weight)), gain=1.0)
+        self.weight = float(weight)
         self.clearance = float(clearance)
         self.allowance = np.full(self.k, -self.clearance)
         self.sdf: SignedDistance | None = None
@@ -115,6 +116,17 @@ class PenetrationTask(mink.Task):
         if a.shape != (self.k,) or not np.isfinite(a).all():
             raise RetargetInputError(f"allowance must be finite with shape ({self.k},)")
         self.allowance = a.copy()
+
+    def set_weights(self, weights: ArrayLike | None) -> None:
+        """Set the cost per metre of penetration of each probe (P,), >= 0; None: the
+        weight the task was built with for all."""
+        if weights is None:
+            self.cost = np.full(self.k, self.weight)
+            return
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (self.k,) or not np.isfinite(w).all() or (w < 0).any():
+            raise RetargetInputError(f"weights must be finite, >= 0, with shape ({self.k},)")
+        self.cost = w.copy()
 
     def probe_positions(self, configuration: mink.Configuration) -> NDArray[np.float64]:
         """World positions of the probe centres (P, 3)."""

@@ -65,7 +65,7 @@ def register(subparsers) -> None:
         "--object",
         action="store_true",
         help="add the contact stage: the Shadow links standing for the MANO parts within 3 mm "
-        "of the object end on its convex hulls (0.5 mm in), the others clear of it "
+        "of the object end on its convex hulls, the others clear of it "
         "(needs the grasps' objects registered or bundled)",
     )
     add_no_progress(parser)

@@ -214,8 +214,8 @@ class ShadowLiftHand(LiftHand):
     keypoints alone, as ``semgrasp-env retarget`` does without ``--object``. With
     ``fit_with_object=True`` (``--object``) the retargeter's contact stage puts the links
     standing for MANO's contacts on the object's hulls and keeps the others off: the
-    scripted lift then holds fewer of D-Grasp's 376 DexYCB labels (64.1 % against 69.7 %;
-    ``benchmarks/retargeting.py --dexycb --lift``): the labels' fingers reach into the object,
+    scripted lift then holds fewer of D-Grasp's 376 DexYCB labels (63.0 % against 69.7 %;
+    ``benchmarks/dexycb.py --contact-stage``): the labels' fingers reach into the object,
     and those targets are what squeezes it; on the surface only the close's press
     (:mod:`semgrasp_env.envs.grasp_close`) does.
 
