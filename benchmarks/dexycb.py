@@ -24,6 +24,7 @@ objects), scores it through ``score_grasps`` (the CLI's path) and prints, side b
     .venv/bin/python benchmarks/dexycb.py --levers      # what each setting of v1 buys
     .venv/bin/python benchmarks/dexycb.py --forces      # the grip at the release
     .venv/bin/python benchmarks/dexycb.py --insets      # Shadow fingertip insets
+    .venv/bin/python benchmarks/dexycb.py --contact-stage  # Shadow fits with the object
 
 ``--levers`` runs the scripted MANO-like hand (0.3 kg) with one setting of the ``-v1``
 physics or close turned back at a time (and the broken copies for the ones that repair
@@ -41,7 +42,9 @@ pushes the same way), each against the verdict.
 ``-v1``, the thumb's swept from 24.2 to 10 mm with the fingers' as in ``-v1``, and those of
 ``-v2`` (``shadow.PAD_TO_TIP_M``, the Shadow fingertip ending where MANO's does) with and
 without a 10 mm thumb; labels and broken copies, each for split A / B / all, and the
-per-label best of the settings (an oracle).
+per-label best of the settings (an oracle). ``--contact-stage`` does the same for the
+Shadow fits from the keypoints alone (the default) and with the retargeter's contact stage
+on the object (``ShadowLiftEnv(fit_with_object=True)``).
 
 Objects are registered in the user registry (``$SEMGRASP_ENV_DATA``); the first run
 decomposes the 20 YCB meshes (minutes), later runs reuse them.
@@ -301,20 +304,40 @@ def _inset_settings() -> list[tuple[str, list[float]]]:
 
 
 def _run_insets(grasps, broken, split, out, workers, with_broken) -> None:
+    settings = [
+        (name, {"retarget_kwargs": {"tip_inset_m": insets}}) for name, insets in _inset_settings()
+    ]
+    _run_shadow_settings("by fingertip insets", settings, grasps, broken, split, out, workers,
+                         with_broken)  # fmt: skip
+
+
+def _run_contact_stage(grasps, broken, split, out, workers, with_broken) -> None:
+    settings = [
+        ("keypoints only (the default)", {"fit_with_object": False}),
+        ("contact stage (fit_with_object=True)", {"fit_with_object": True}),
+    ]
+    _run_shadow_settings("by retargeting", settings, grasps, broken, split, out, workers,
+                         with_broken)  # fmt: skip
+
+
+def _run_shadow_settings(title, settings, grasps, broken, split, out, workers, with_broken):
+    """The scripted Shadow hand (0.3 kg) under each (name, env kwargs) of ``settings``, on
+    the labels and (``with_broken``) the broken copies; then the per-label best (an oracle)."""
     from semgrasp_env import score_grasps
 
     sets = [("labels", grasps)]
     if with_broken:
         sets += list(broken.items())
-    print("\nScripted Shadow hand, 0.3 kg, by fingertip insets (success A / B / all, %)")
-    print("| insets | " + " | ".join(name for name, _ in sets) + " |")
+    print(f"\nScripted Shadow hand, 0.3 kg, {title} (success A / B / all, %)")
+    print("| setting | " + " | ".join(name for name, _ in sets) + " |")
     print("| --- |" + " --- |" * len(sets))
     best: dict[str, bool] = {}
-    for k, (name, insets) in enumerate(_inset_settings()):
+    tag = title.split()[-1]
+    for k, (name, setting) in enumerate(settings):
         cells = []
         for set_name, batch in sets:
-            folder = out / f"insets-{k}-{set_name.replace(' ', '_')}"
-            kwargs = {"object_mass": 0.3, "retarget_kwargs": {"tip_inset_m": insets}}
+            folder = out / f"{tag}-{k}-{set_name.replace(' ', '_')}"
+            kwargs = {"object_mass": 0.3, **setting}
             score_grasps(batch, folder, hand="shadow", policy="scripted", workers=workers,
                          metrics=False, pictures=0, env_kwargs=kwargs, progress=False)  # fmt: skip
             records = _scored(folder)
@@ -367,6 +390,9 @@ def main() -> int:
     parser.add_argument("--levers", action="store_true", help="the v1 settings one at a time")
     parser.add_argument("--forces", action="store_true", help="the grip at the release")
     parser.add_argument("--insets", action="store_true", help="Shadow fingertip insets")
+    parser.add_argument(
+        "--contact-stage", action="store_true", help="Shadow fits without / with the object"
+    )
     args = parser.parse_args()
 
     labels = Path(args.labels)
@@ -400,6 +426,9 @@ def main() -> int:
 
     if args.insets:
         _run_insets(grasps, broken, split, out, args.workers, not args.no_broken)
+        return 0
+    if args.contact_stage:
+        _run_contact_stage(grasps, broken, split, out, args.workers, not args.no_broken)
         return 0
 
     if args.levers or args.forces:

@@ -29,8 +29,10 @@ implementation.
    against the objects' hulls: how many MANO contacts (parts within 3 mm) end with their
    Shadow links within 1 mm of the surface, penetration, fingertip error where the digit's
    distal part is not in contact, ms per grasp; and the contacts the Shadow hand can reach
-   alone (each part's contact task the only one, weight 20, 16 iterations, ends within 1
-   mm), the issue's denominator, with the share of them the stage puts within 1 mm.
+   alone (each part's contact task the only one, weight 20, 32 iterations, ends within 1
+   mm with full or with half steps), the issue's denominator, with the share of them the
+   stage puts within 1 mm (also per half of the objects, split as ``benchmarks/dexycb.py``
+   does).
    ``--lift`` adds the scripted Shadow lift of
    both fits (0.3 kg) on the labels and on the bundled default set.
 5. Sequences (``--sequence RECORDING``: dex-retargeting's ``example/profiling/
@@ -161,12 +163,16 @@ def _contact_figures(fits) -> dict:
 
 def _reachable_alone(grasps, fits, assets) -> tuple[np.ndarray, np.ndarray]:
     """Per MANO contact of ``fits``: can the Shadow hand put that part alone within 1 mm of
-    the surface (its contact task the only one active, weight 20, 16 iterations), and did
-    the fit put it there? The denominator of the issue's ">= 90 % of the contacts the
-    Shadow hand can reach"."""
+    the surface, and did the fit put it there? "Alone": its contact task the only one
+    active, weight 20, 32 iterations, and either full Gauss-Newton steps or half steps
+    puts it there (each reaches contacts the other misses). The denominator of the issue's
+    ">= 90 % of the contacts the Shadow hand can reach"."""
     from semgrasp_env.retarget import as_signed_distance
 
-    solver = RetargetConfig(contact_weight=20.0, contact_iterations=16).build()
+    solvers = [
+        RetargetConfig(contact_weight=20.0, contact_iterations=32, contact_step=step).build()
+        for step in (1.0, 0.5)
+    ]
     sdfs = {
         name: as_signed_distance([np.asarray(h.vertices) for h in asset.hulls])
         for name, asset in assets.items()
@@ -176,8 +182,13 @@ def _reachable_alone(grasps, fits, assets) -> tuple[np.ndarray, np.ndarray]:
         for part in np.flatnonzero(fit.contacts):
             only = np.zeros_like(fit.contacts)
             only[part] = True
-            alone = solver.fit(g.keypoints(), sdfs[g.object], contacts=only)
-            reach.append(abs(alone.contact_gaps[part]) <= 0.001)
+            reach.append(
+                any(
+                    abs(s.fit(g.keypoints(), sdfs[g.object], contacts=only).contact_gaps[part])
+                    <= 0.001
+                    for s in solvers
+                )
+            )
             within.append(abs(fit.contact_gaps[part]) <= 0.001)
     return np.array(reach), np.array(within)
 
@@ -211,11 +222,18 @@ def dexycb_section(labels: Path, meshes: Path, lift: bool, workers: int | None) 
     )
     t0 = time.perf_counter()
     reach, within = _reachable_alone(grasps, fits, assets)
+    objects = sorted(assets)
+    half = np.array([objects.index(g.object) % 2 for g in grasps])
+    per_contact = np.concatenate(
+        [np.full(f.contacts.sum(), h) for f, h in zip(fits, half, strict=True)]
+    )
+    shares = [100 * within[reach & (per_contact == h)].mean() for h in (0, 1)]
     print(
         f"   reachable alone: {100 * reach.mean():.1f} % of the {reach.size} contacts (the "
-        "part's own contact task, weight 20, 16 iterations, ends within 1 mm); the contact "
-        f"stage puts {100 * within[reach].mean():.1f} % of those within 1 mm "
-        f"({time.perf_counter() - t0:.0f} s)"
+        "part's own contact task, weight 20, 32 full or half steps, ends within 1 mm); the "
+        f"contact stage puts {100 * within[reach].mean():.1f} % of those within 1 mm "
+        f"(objects split A / B as in benchmarks/dexycb.py: {shares[0]:.1f} / {shares[1]:.1f} "
+        f"%; {time.perf_counter() - t0:.0f} s)"
     )
     print(
         "   targets: <=1mm >= 90 % of reachable contacts, pen p95 <= 2 mm, free tip <= 5 mm, "
