@@ -306,9 +306,30 @@ def test_best_policy_is_the_shipped_one_only_where_its_card_beats_the_scripted(
 @pytest.mark.skipif(
     not (REPO / "policies" / "mano" / "model.zip").is_file(), reason="no MANO policy shipped"
 )
-def test_the_shipped_mano_policy_scores_deterministically(tmp_path):
+def test_the_shipped_mano_policy_scores_deterministically(tmp_path, monkeypatch):
+    """Also: its episodes run on one torch thread, and an in-process run gives the
+    caller's thread count back."""
+    import torch
+
+    from semgrasp_env.scoring import worker
+
+    seen = []
+
+    def recording(*args, **kwargs):
+        seen.append(torch.get_num_threads())
+        return run_episode(*args, **kwargs)
+
+    run_episode = worker.run_episode
+    monkeypatch.setattr(worker, "run_episode", recording)
     grasps = can_grasps(1)
-    a = score_grasps(grasps, tmp_path / "a", policy="mano", **FAST)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        a = score_grasps(grasps, tmp_path / "a", policy="mano", **FAST)
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+    assert seen == [1]
     score_grasps(grasps, tmp_path / "b", policy="mano", **FAST)
     assert a["policy"] == "mano" and a["n"] == 1
     strip = ("seconds",)

@@ -15,6 +15,7 @@ from typing import Any, NamedTuple
 import mujoco
 import numpy as np
 
+from semgrasp_env._threads import torch_threads
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.scoring.envs import make_env
 from semgrasp_env.scoring.physical import PhysicalProbe
@@ -114,10 +115,11 @@ def render_pictures(
             matplotlib.image.imsave(ref_path, renderer.frame(data))
             obs, _ = env.reset(seed=seed, options={"grasp_index": index})
             done = False
-            while not done:
-                action, _ = policy.predict(obs, deterministic=deterministic)
-                obs, _, terminated, truncated, _ = env.step(action)
-                done = terminated or truncated
+            with torch_threads(1):
+                while not done:
+                    action, _ = policy.predict(obs, deterministic=deterministic)
+                    obs, _, terminated, truncated, _ = env.step(action)
+                    done = terminated or truncated
             lift_path = folder / f"{stem}_lifted.png"
             matplotlib.image.imsave(lift_path, renderer.frame(env.unwrapped.data))
             pictures.append(

@@ -295,12 +295,9 @@ def load_policy(source: PolicySource, env) -> Policy:
                 f"of {want} entries, the env gives {got}; use the selector of the env's hand"
             )
         return selector
-    import torch
-
     from semgrasp_env import policies
     from semgrasp_env.policies.errors import PolicyFileError
 
-    torch.set_num_threads(1)
     try:
         # policies.load applies the saved statistics and, for policies trained as residuals
         # on the scripted baseline, adds the baseline back.

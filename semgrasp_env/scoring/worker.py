@@ -16,6 +16,7 @@ import traceback
 from collections.abc import Iterator, Mapping
 from typing import Any, NamedTuple
 
+from semgrasp_env._threads import torch_threads
 from semgrasp_env.errors import ConfigError
 from semgrasp_env.grasp import ReferenceGrasp
 from semgrasp_env.scoring.envs import make_env
@@ -222,9 +223,12 @@ class Worker:
         start = time.perf_counter()
         try:
             local = slot.local[index]
-            result = run_episode(
-                slot.env, slot.policy, local, job.seed + trial, deterministic=job.deterministic
-            )
+            # One torch thread for the policy's small network (several are slower beside
+            # any other work), and the caller's count back after (in-process runs).
+            with torch_threads(1):
+                result = run_episode(
+                    slot.env, slot.policy, local, job.seed + trial, deterministic=job.deterministic
+                )
             metrics = None
             if slot.probe is not None:
                 key = (hand, index)
