@@ -80,15 +80,22 @@ class RetargetConfig:
         contact_step: Fraction of each Gauss-Newton step the contact stage takes, in
             (0, 1]. The hulls' distance is piecewise linear and the penetration loss a
             hinge, so full steps overshoot and the stage oscillates about the surface
-            (DexYCB labels, 16 iterations: 84.5 % of the reachable contacts within 1 mm
-            with full steps, 87.1 % with half ones, before the weights of the default).
+            (DexYCB labels, 16 iterations to the end: 84.5 % of the reachable contacts
+            within 1 mm with full steps, 87.1 % with half ones, before the default weights).
+        contact_tolerance_m: The contact stage stops once every contact link is within
+            this of ``contact_target_m`` and no probe reaches more than this beyond its
+            allowance, metres (> 0). Iterating on after that only oscillates about the
+            surface: on the DexYCB labels stopping there puts 93.9 % of the reachable
+            contacts within 1 mm in 10.5 iterations on average, against 88.8 % after all
+            16 (``benchmarks/retargeting.py --dexycb``).
         contact_wrist_weight: Weight of the wrist's change during the contact stage (per
             radian; per metre for its translation), anchoring it where the keypoint fit
             put it; 0 (the default) lets the stage move it. The stage otherwise moves the
             wrist to get the hand out of DexYCB labels (a median 1 cm and 14 degrees where
-            the lift holds them); at 10 it puts fewer contacts on the surface (85.8 % of
-            the reachable ones within 1 mm against 88.8 %) and the scripted Shadow lift
-            holds more of the labels (66.5 % against 63.0 %; keypoints only: 69.7 %).
+            the lift holds them); at 10 (measured with 16 iterations run to the end) it put
+            fewer contacts on the surface (85.8 % of the reachable ones within 1 mm
+            against 88.8 %) and the scripted Shadow lift held more of the labels (66.5 %
+            against 63.0 %; keypoints only: 69.7 %).
         velocity_weight: Sequences (:meth:`Retargeter.fit_sequence`): weight of each
             joint's change from the previous frame (per radian; per metre for the wrist
             translation).
@@ -122,8 +129,9 @@ class RetargetConfig:
     contact_target_m: float = 0.0
     contact_allowance_m: float = 0.0005
     contact_threshold_m: float = 0.003
-    contact_iterations: int = 16
+    contact_iterations: int = 24
     contact_step: float = 0.5
+    contact_tolerance_m: float = 0.001
     contact_wrist_weight: float = 0.0
     velocity_weight: float = 0.03
     max_iterations: int = 8
@@ -202,6 +210,8 @@ class RetargetConfig:
                 f"(contact links press {-self.contact_target_m} m in), got "
                 f"{self.contact_allowance_m}"
             )
+        if self.contact_tolerance_m <= 0.0:
+            raise RetargetConfigError("RetargetConfig.contact_tolerance_m must be > 0")
         if self.step_tol_rad <= 0.0:
             raise RetargetConfigError("RetargetConfig.step_tol_rad must be > 0")
         if self.unreachable_tip_m <= 0.0:

@@ -27,7 +27,9 @@ Per grasp (see :meth:`Retargeter.fit`):
    ``contact_allowance_m`` into the object, weighted ``contact_penetration_weight``; the
    others keep ``penetration_clearance_m`` clear of it, weighted ``penetration_weight``),
    while the keypoint tasks keep the rest of the grasp. Each of these iterations takes
-   ``contact_step`` of its Gauss-Newton step (full steps oscillate about the surface).
+   ``contact_step`` of its Gauss-Newton step (full steps oscillate about the surface); the
+   stage stops once every contact link is within ``contact_tolerance_m`` of its target and
+   no probe reaches that much beyond its allowance.
 5. The wrist pose is mapped back to the object frame.
 
 Unreachable targets never raise: the fit reports its residuals and the flag.
@@ -35,7 +37,7 @@ Unreachable targets never raise: the fit reports its residuals and the flag.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import mink
 import mujoco
@@ -324,7 +326,9 @@ class Retargeter:
                 if cfg.contact_wrist_weight > 0:
                     self.wrist_task.set_target(configuration.q)
                     stage.append(self.wrist_task)
-                more, failed = self._iterate(stage, cfg.contact_iterations, cfg.contact_step)
+                more, failed = self._iterate(
+                    stage, cfg.contact_iterations, cfg.contact_step, self._contacts_met
+                )
                 iterations += more
             if near is not None:
                 now = self._near_hulls(local, local.exact_within_m)
@@ -378,12 +382,30 @@ class Retargeter:
         )
         self.contact_task.set_active(contacts)
 
-    def _iterate(self, tasks: list[mink.Task], budget: int, step: float = 1.0) -> tuple[int, bool]:
-        """Run up to ``budget`` IK iterations, each taking ``step`` of its Gauss-Newton step;
-        return (iterations, whether the QP failed)."""
+    def _contacts_met(self) -> bool:
+        """Whether every contact link is within ``contact_tolerance_m`` of its target gap
+        and no probe reaches more than that beyond its allowance."""
+        tol = self.config.contact_tolerance_m
+        configuration = self.configuration
+        gap_error = self.contact_task.compute_error(configuration)
+        depth = self.penetration_task.compute_error(configuration)
+        return bool(np.abs(gap_error).max() <= tol and depth.max() <= tol)
+
+    def _iterate(
+        self,
+        tasks: list[mink.Task],
+        budget: int,
+        step: float = 1.0,
+        done: Callable[[], bool] | None = None,
+    ) -> tuple[int, bool]:
+        """Run up to ``budget`` IK iterations, each taking ``step`` of its Gauss-Newton step,
+        stopping early when the steps get small or ``done()`` holds; return (iterations,
+        whether the QP failed)."""
         cfg = self.config
         configuration = self.configuration
         for i in range(budget):
+            if done is not None and done():
+                return i, False
             try:
                 v = mink.solve_ik(
                     configuration,

@@ -161,6 +161,7 @@ def test_contact_config_is_validated():
         {"contact_step": 0.0},
         {"contact_step": 1.5},
         {"contact_penetration_weight": -1.0},
+        {"contact_tolerance_m": 0.0},
         {"velocity_weight": -1.0},
     ):
         with pytest.raises(RetargetConfigError):
@@ -317,3 +318,24 @@ def test_the_wrist_weight_anchors_the_wrist_during_the_contact_stage():
             moved.setdefault(weight, []).append(np.abs(solver.fit(k, sdf).qpos[:6] - start).max())
     assert max(moved[0.0]) > 5e-3  # the stage moves the wrist to get the hand out of the box
     assert all(a < 0.5 * b for a, b in zip(moved[10.0], moved[0.0], strict=True))
+
+
+def test_the_contact_stage_stops_once_the_contacts_are_met():
+    """A tolerance every fit already meets stops the stage before its first step; the
+    default one stops it once the contact links are within 1 mm of the surface."""
+    kp, _, _ = natural_mano_grasps(12, seed=0)
+    cfg = RetargetConfig()
+    stopped = 0
+    for k in kp[:6]:
+        sdf = retarget.as_signed_distance(_box_around(k))
+        measured = RetargetConfig(contact_iterations=0).build().fit(k, sdf)
+        met = RetargetConfig(contact_tolerance_m=1.0).build().fit(k, sdf)
+        np.testing.assert_array_equal(met.qpos, measured.qpos)
+        assert met.iterations == measured.iterations
+        fit = cfg.build().fit(k, sdf)
+        if fit.iterations < measured.iterations + cfg.contact_iterations:  # stopped early
+            stopped += 1
+            error = np.abs(fit.contact_gaps[fit.contacts] - cfg.contact_target_m)
+            assert error.max() <= cfg.contact_tolerance_m
+            assert fit.penetration <= cfg.contact_allowance_m + cfg.contact_tolerance_m
+    assert stopped >= 1
