@@ -74,13 +74,16 @@ def test_bad_fits_files_are_clear_errors(tmp_path, fits):
         retarget.load_fits(tmp_path / "nan.npz")
 
 
-def _register(name: str) -> None:
+def _register(name: str, monkeypatch, tmp_path) -> None:
+    """A registry entry for the CLI to name, in a registry of the test's own (one left in
+    the session's registry, without a mesh, breaks later tests that list it)."""
+    monkeypatch.setenv("SEMGRASP_ENV_DATA", str(tmp_path / "registry"))
     folder = data_dir("objects", name)
     (folder / "meta.json").write_text(json.dumps({"name": name}))
 
 
-def test_cli_retargets_a_grasp_file(tmp_path, capsys):
-    _register("testbox")
+def test_cli_retargets_a_grasp_file(tmp_path, capsys, monkeypatch):
+    _register("testbox", monkeypatch, tmp_path)
     _, euler, _ = natural_mano_grasps(3, seed=6)
     grasps = [
         ReferenceGrasp(
@@ -106,10 +109,10 @@ def test_cli_retargets_a_grasp_file(tmp_path, capsys):
         np.testing.assert_allclose(a.qpos, b.qpos, atol=1e-12)
 
 
-def test_cli_bad_input_exits_2_with_a_message(tmp_path, capsys):
+def test_cli_bad_input_exits_2_with_a_message(tmp_path, capsys, monkeypatch):
     assert main(["retarget", str(tmp_path / "none.json"), "--out", str(tmp_path / "f.npz")]) == 2
     assert "no such grasp file" in capsys.readouterr().err
-    _register("testbox")
+    _register("testbox", monkeypatch, tmp_path)
     src = save_grasps(
         tmp_path / "g.json", [ReferenceGrasp(id="a", object="testbox", joints=np.ones((21, 3)))]
     )
