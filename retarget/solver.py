@@ -332,7 +332,7 @@ class Retargeter:
                 iterations += more
             if near is not None:
                 now = self._near_hulls(local, local.exact_within_m)
-                if not np.isin(now, near).all():  # the hand moved near a hull left out
+                if now is not None and not np.isin(now, near).all():  # near one left out
                     self.penetration_task.set_sdf(local)
             gaps = self.contact_task.part_gaps(configuration)
             penetration = self.penetration_task.depth(configuration)
@@ -362,12 +362,13 @@ class Retargeter:
 
     def _near_hulls(self, sdf: SignedDistance, within_m: float) -> NDArray[np.int_] | None:
         """The hulls of a :class:`HullSDF` within ``within_m`` of the hand's probes at the
-        current configuration (None for other signed distances, which are used whole)."""
+        current configuration; None to use the object whole (another signed distance, or
+        no hull that near: the hand is far from the object)."""
         if not isinstance(sdf, HullSDF):
             return None
         probes = self.penetration_task.probe_positions(self.configuration)
         near = sdf.near_hulls(probes, within_m)
-        return near if near.size else np.array([0])
+        return near if near.size else None
 
     def _set_object(self, sdf: SignedDistance, contacts: NDArray[np.bool_]) -> None:
         """Arm the contact stage: the object (solve frame) and its contact parts."""

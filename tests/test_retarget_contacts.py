@@ -339,3 +339,23 @@ def test_the_contact_stage_stops_once_the_contacts_are_met():
             assert error.max() <= cfg.contact_tolerance_m
             assert fit.penetration <= cfg.contact_allowance_m + cfg.contact_tolerance_m
     assert stopped >= 1
+
+
+def test_the_stage_on_near_hulls_fits_as_on_the_whole_object(monkeypatch):
+    """The stage works on the hulls near the hand; its fits and gaps are those on every
+    hull, for an object around the hand and for one far from it."""
+    kp, _, _ = natural_mano_grasps(2, seed=0)
+    cube = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * 0.02
+    for k in kp:
+        box = _box_around(k)
+        far = [cube + k[0] + [1.3, 0.0, 0.0], cube + k[0] + [1.0, 0.0, 0.0]]  # nearer second
+        extra = [cube * 0.5 + k[0] + [0.0, 0.0, 0.4]]  # a hull no probe comes near
+        for hulls in ([box, *extra], far):
+            sdf = retarget.as_signed_distance(hulls)
+            near = retarget.retargeter().fit(k, sdf)
+            with monkeypatch.context() as m:
+                m.setattr(retarget.Retargeter, "_near_hulls", lambda self, sdf, within: None)
+                whole = retarget.retargeter().fit(k, sdf)
+            np.testing.assert_array_equal(near.qpos, whole.qpos)
+            np.testing.assert_array_equal(near.contact_gaps, whole.contact_gaps)
+            assert near.penetration == whole.penetration
