@@ -318,9 +318,11 @@ class Retargeter:
         if sdf is not None:
             if contacts is None:
                 contacts = mano_contacts(kp, sdf, cfg.contact_threshold_m)
-            local = transformed(sdf, r_w, p_w)
-            near = self._near_hulls(local, _STAGE_REACH_M)
-            self._set_object(local if near is None else local.subset(near), contacts)
+            # The object in the solve frame: only the hulls near the hand are transformed.
+            near = self._near_hulls(sdf, r_w, p_w, _STAGE_REACH_M)
+            self._set_object(
+                transformed(sdf if near is None else sdf.subset(near), r_w, p_w), contacts
+            )
             if cfg.contact_iterations and not failed:
                 stage = [*tasks, self.penetration_task, self.contact_task]
                 if cfg.contact_wrist_weight > 0:
@@ -331,9 +333,9 @@ class Retargeter:
                 )
                 iterations += more
             if near is not None:
-                now = self._near_hulls(local, local.exact_within_m)
+                now = self._near_hulls(sdf, r_w, p_w, sdf.exact_within_m)
                 if now is not None and not np.isin(now, near).all():  # near one left out
-                    self.penetration_task.set_sdf(local)
+                    self.penetration_task.set_sdf(transformed(sdf, r_w, p_w))
             gaps = self.contact_task.part_gaps(configuration)
             penetration = self.penetration_task.depth(configuration)
             self.penetration_task.set_sdf(None)
@@ -360,13 +362,16 @@ class Retargeter:
             contact_gaps=gaps,
         )
 
-    def _near_hulls(self, sdf: SignedDistance, within_m: float) -> NDArray[np.int_] | None:
-        """The hulls of a :class:`HullSDF` within ``within_m`` of the hand's probes at the
-        current configuration; None to use the object whole (another signed distance, or
-        no hull that near: the hand is far from the object)."""
+    def _near_hulls(
+        self, sdf: SignedDistance, r_w: NDArray, p_w: NDArray, within_m: float
+    ) -> NDArray[np.int_] | None:
+        """The hulls of a :class:`HullSDF` (object frame) within ``within_m`` of the hand's
+        probes at the current configuration (solve frame, ``x_object = r_w x + p_w``);
+        None to use the object whole (another signed distance, or no hull that near: the
+        hand is far from the object)."""
         if not isinstance(sdf, HullSDF):
             return None
-        probes = self.penetration_task.probe_positions(self.configuration)
+        probes = self.penetration_task.probe_positions(self.configuration) @ r_w.T + p_w
         near = sdf.near_hulls(probes, within_m)
         return near if near.size else None
 

@@ -354,7 +354,7 @@ def test_the_stage_on_near_hulls_fits_as_on_the_whole_object(monkeypatch):
             sdf = retarget.as_signed_distance(hulls)
             near = retarget.retargeter().fit(k, sdf)
             with monkeypatch.context() as m:
-                m.setattr(retarget.Retargeter, "_near_hulls", lambda self, sdf, within: None)
+                m.setattr(retarget.Retargeter, "_near_hulls", lambda self, *args: None)
                 whole = retarget.retargeter().fit(k, sdf)
             np.testing.assert_array_equal(near.qpos, whole.qpos)
             np.testing.assert_array_equal(near.contact_gaps, whole.contact_gaps)

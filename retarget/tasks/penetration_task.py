@@ -90,7 +90,6 @@ class PenetrationTask(mink.Task):
         if self.k == 0:
             raise RetargetConfigError("the hand model has no collision capsules or boxes")
         super().__init__(cost=np.full(self.k, float(weight)), gain=1.0)
-        self.weight = float(weight)
         self.clearance = float(clearance)
         self.allowance = np.full(self.k, -self.clearance)
         self.sdf: SignedDistance | None = None
@@ -117,12 +116,8 @@ class PenetrationTask(mink.Task):
             raise RetargetInputError(f"allowance must be finite with shape ({self.k},)")
         self.allowance = a.copy()
 
-    def set_weights(self, weights: ArrayLike | None) -> None:
-        """Set the cost per metre of penetration of each probe (P,), >= 0; None: the
-        weight the task was built with for all."""
-        if weights is None:
-            self.cost = np.full(self.k, self.weight)
-            return
+    def set_weights(self, weights: ArrayLike) -> None:
+        """Set the cost per metre of penetration of each probe (P,), >= 0."""
         w = np.asarray(weights, dtype=float)
         if w.shape != (self.k,) or not np.isfinite(w).all() or (w < 0).any():
             raise RetargetInputError(f"weights must be finite, >= 0, with shape ({self.k},)")
