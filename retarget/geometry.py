@@ -41,8 +41,15 @@ class HullSDF:
     from a hull's bounding sphere get the distance to that sphere instead (a lower bound,
     with the sphere's normal): the planes of far hulls are not evaluated.
 
+    The facets of all hulls are kept in one array, and a call is one compiled pass over
+    the (point, hull) pairs (:mod:`retarget.hull_kernel`).
+
     Attributes:
-        equations: One (F, 4) array per hull: unit outward normals and offsets.
+        planes: The facets of every hull, hull after hull, (F, 4): unit outward normals
+            and offsets.
+        counts: Facets per hull (H,); hull ``h``'s are the ``counts[h]`` rows of
+            :attr:`planes` from ``starts[h]``.
+        starts: First row of each hull in :attr:`planes` (H,).
         spheres: One bounding sphere (x, y, z, radius) per hull, (H, 4).
         exact_within_m: Beyond this distance from a hull's bounding sphere its planes are
             skipped, metres.
@@ -53,17 +60,19 @@ class HullSDF:
     def __init__(
         self, hulls: Sequence[ArrayLike] | None = None, *, equations=None, spheres=None
     ) -> None:
-        """Build from hull vertices (each (V, 3), V >= 4, metres) or ready equations and
-        bounding spheres.
+        """Build from hull vertices (each (V, 3), V >= 4, metres) or ready equations (one
+        (F, 4) array per hull) and bounding spheres.
 
         Raises:
             RetargetInputError: If a hull is malformed or flat.
         """
         if equations is not None:
-            self.equations = [np.asarray(e, dtype=float) for e in equations]
             if spheres is None:
                 raise RetargetInputError("HullSDF(equations=...) needs their bounding spheres")
-            self.spheres = np.asarray(spheres, dtype=float).reshape(len(self.equations), 4)
+            eqs = [np.asarray(e, dtype=float).reshape(-1, 4) for e in equations]
+            if not eqs or min(len(e) for e in eqs) == 0:
+                raise RetargetInputError("HullSDF(equations=...) needs facets for every hull")
+            self._set(np.concatenate(eqs), [len(e) for e in eqs], np.reshape(spheres, (-1, 4)))
             return
         if hulls is None or len(hulls) == 0:
             raise RetargetInputError("HullSDF needs at least one convex hull (V, 3) of vertices")
@@ -81,43 +90,55 @@ class HullSDF:
                 raise RetargetInputError(f"object hull {i} is flat or degenerate: {exc}") from exc
             centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
             spheres.append([*centre, float(np.linalg.norm(v - centre, axis=1).max())])
-        self.equations = eqs
-        self.spheres = np.asarray(spheres)
+        self._set(np.concatenate(eqs), [len(e) for e in eqs], spheres)
+
+    def _set(self, planes: ArrayLike, counts: ArrayLike, spheres: ArrayLike) -> None:
+        """Store the facets, hull sizes and spheres as the compiled kernels take them."""
+        self.planes = np.ascontiguousarray(planes, dtype=float)
+        self.counts = np.ascontiguousarray(counts, dtype=np.int64)
+        self.starts = np.concatenate([[0], np.cumsum(self.counts)[:-1]])
+        self.spheres = np.ascontiguousarray(spheres, dtype=float)
+        if self.spheres.shape != (self.counts.size, 4):
+            raise RetargetInputError(
+                f"HullSDF needs one bounding sphere (x, y, z, r) per hull: {self.counts.size} "
+                f"hulls, spheres of shape {self.spheres.shape}"
+            )
+
+    @classmethod
+    def _from_planes(cls, planes: NDArray, counts: NDArray, spheres: NDArray) -> HullSDF:
+        sdf = cls.__new__(cls)
+        sdf._set(planes, counts, spheres)
+        return sdf
+
+    @property
+    def equations(self) -> list[NDArray[np.float64]]:
+        """One (F, 4) array of facets per hull (views into :attr:`planes`)."""
+        return np.split(self.planes, self.starts[1:])
+
+    def _rows(self, hulls: NDArray[np.int_]) -> NDArray[np.int_]:
+        """The rows of :attr:`planes` of ``hulls``, hull after hull."""
+        counts = self.counts[hulls]
+        firsts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        return np.repeat(self.starts[hulls] - firsts, counts) + np.arange(counts.sum())
 
     def __call__(self, points: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
-        p = np.asarray(points, dtype=float)
-        rows = np.arange(p.shape[0])
-        offset = p[:, None, :] - self.spheres[None, :, :3]
-        reach = np.linalg.norm(offset, axis=2)
-        bound = reach - self.spheres[None, :, 3]  # (K, H): distance to each bounding sphere
-        near = bound < self.exact_within_m
-        # Far hulls: the nearest bounding sphere; near hulls: their planes, where closer.
-        far = np.where(near, np.inf, bound)
-        h = np.argmin(far, axis=1)
-        best_d = far[rows, h]
-        best_n = np.zeros((p.shape[0], 3))
-        some = np.isfinite(best_d)  # a hull outside exact_within_m, beyond its sphere
-        best_n[some] = offset[rows[some], h[some]] / reach[rows[some], h[some], None]
-        for hull in np.flatnonzero(near.any(axis=0)):
-            eq = self.equations[hull]
-            idx = np.flatnonzero(near[:, hull])
-            vals = p[idx] @ eq[:, :3].T + eq[:, 3]
-            face = np.argmax(vals, axis=1)
-            d = vals[np.arange(idx.size), face]
-            closer = d < best_d[idx]
-            best_d[idx[closer]] = d[closer]
-            best_n[idx[closer]] = eq[face[closer], :3]
-        return best_d, best_n
+        from semgrasp_env.retarget.hull_kernel import hull_distances
+
+        p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+        return hull_distances(
+            p, self.spheres, self.planes, self.starts, self.counts, self.exact_within_m
+        )
 
     def near_hulls(self, points: ArrayLike, within_m: float) -> NDArray[np.int_]:
         """Indices of the hulls whose bounding sphere lies within ``within_m`` of any of
         ``points`` (K, 3)."""
-        p = np.asarray(points, dtype=float)
-        gap = np.linalg.norm(p[:, None, :] - self.spheres[None, :, :3], axis=2)
-        return np.flatnonzero((gap - self.spheres[None, :, 3] < within_m).any(axis=0))
+        from semgrasp_env.retarget.hull_kernel import near_hull_mask
+
+        p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+        return np.flatnonzero(near_hull_mask(p, self.spheres, float(within_m)))
 
     def subset(self, hulls: ArrayLike) -> HullSDF:
-        """The union of some of the hulls (indices into :attr:`equations`).
+        """The union of some of the hulls (indices into :attr:`spheres`).
 
         Wherever the points whose distance is wanted have only these hulls within
         :attr:`exact_within_m`, the subset gives the same distances below that as the whole.
@@ -125,18 +146,29 @@ class HullSDF:
         idx = np.asarray(hulls, dtype=int).ravel()
         if idx.size == 0:
             raise RetargetInputError("HullSDF.subset needs at least one hull")
-        return HullSDF(equations=[self.equations[h] for h in idx], spheres=self.spheres[idx])
+        return HullSDF._from_planes(
+            self.planes[self._rows(idx)], self.counts[idx], self.spheres[idx]
+        )
 
     def transformed(self, rotation: ArrayLike, translation: ArrayLike) -> HullSDF:
         """The same hulls seen from a frame F where ``x_object = R x_F + t``."""
         r = np.asarray(rotation, dtype=float)
         t = np.asarray(translation, dtype=float)
-        out = []
-        for eq in self.equations:
-            n = eq[:, :3]
-            out.append(np.column_stack([n @ r, n @ t + eq[:, 3]]))
-        centres = (self.spheres[:, :3] - t) @ r  # x_F = R^T (x_object - t)
-        return HullSDF(equations=out, spheres=np.column_stack([centres, self.spheres[:, 3]]))
+        n = self.planes[:, :3]
+        # Products spelled out row by row (not a matrix product, whose rounding depends on
+        # the number of rows): a subset's hulls transform exactly as they do in the whole.
+        planes = np.column_stack(
+            [_rowwise(n, r), _rowwise(n, t[:, None])[:, 0] + self.planes[:, 3]]
+        )
+        centres = _rowwise(self.spheres[:, :3] - t, r)  # x_F = R^T (x_object - t)
+        return HullSDF._from_planes(
+            planes, self.counts, np.column_stack([centres, self.spheres[:, 3]])
+        )
+
+
+def _rowwise(a: NDArray, m: NDArray) -> NDArray:
+    """``a @ m`` for ``a`` (N, 3), ``m`` (3, C), each row computed on its own."""
+    return a[:, 0:1] * m[0] + a[:, 1:2] * m[1] + a[:, 2:3] * m[2]
 
 
 class _TransformedSDF:

@@ -141,6 +141,60 @@ def test_hull_sdf_of_a_box():
         retarget.as_signed_distance(42)
 
 
+def _reference_distances(hulls: HullSDF, points):
+    """HullSDF's contract in plain numpy, hull by hull: near hulls (bounding sphere within
+    exact_within_m) give their facets' maximum, the rest their sphere distance."""
+    d_out, n_out = [], []
+    for x in points:
+        best = (np.inf, None)
+        for (cx, cy, cz, r), eq in zip(hulls.spheres, hulls.equations, strict=True):
+            offset = x - [cx, cy, cz]
+            bound = np.linalg.norm(offset) - r
+            if bound >= hulls.exact_within_m:
+                cand = (bound, offset / np.linalg.norm(offset))
+            else:
+                vals = eq[:, :3] @ x + eq[:, 3]
+                cand = (vals.max(), eq[np.argmax(vals), :3])
+            if cand[0] < best[0]:
+                best = cand
+        d_out.append(best[0])
+        n_out.append(best[1])
+    return np.array(d_out), np.array(n_out)
+
+
+def test_hull_distances_match_a_plain_reference():
+    """The compiled kernel (retarget.hull_kernel) against the contract written out in
+    numpy: random convex pieces, points inside, near and far (beyond exact_within_m)."""
+    rng = np.random.default_rng(3)
+    pieces = [rng.normal(scale=0.02, size=(12, 3)) + rng.uniform(-0.1, 0.1, 3) for _ in range(9)]
+    sdf = HullSDF(pieces)
+    inside = np.concatenate(
+        [v.mean(axis=0) + rng.normal(scale=0.005, size=(10, 3)) for v in pieces]
+    )
+    points = np.concatenate(
+        [inside, rng.uniform(-0.15, 0.15, size=(300, 3)), rng.uniform(-0.6, 0.6, size=(50, 3))]
+    )
+    d, n = sdf(points)
+    d_ref, n_ref = _reference_distances(sdf, points)
+    assert (d < 0).sum() > 10 and (d > sdf.exact_within_m).sum() > 10  # all three cases
+    np.testing.assert_allclose(d, d_ref, atol=1e-12)
+    np.testing.assert_allclose(n, n_ref, atol=1e-12)
+    # near_hulls: the hulls whose sphere comes within the distance of some point.
+    gaps = np.linalg.norm(points[:, None] - sdf.spheres[None, :, :3], axis=2) - sdf.spheres[:, 3]
+    for within in (0.0, 0.01, 0.05):
+        np.testing.assert_array_equal(
+            sdf.near_hulls(points[:20], within), np.flatnonzero((gaps[:20] < within).any(0))
+        )
+    # The same hulls seen from another frame, and a subset, keep the distances.
+    rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    t = rng.normal(scale=0.1, size=3)
+    d_f, n_f = sdf.transformed(rot, t)((points - t) @ rot)
+    np.testing.assert_allclose(d_f, d, atol=1e-12)
+    np.testing.assert_allclose(n_f @ rot.T, n, atol=1e-12)
+    with pytest.raises(RetargetInputError, match="bounding sphere"):
+        HullSDF(equations=sdf.equations, spheres=sdf.spheres[:-1])
+
+
 def test_penetration_probes_cover_the_hand(model):
     task = PenetrationTask(model, weight=1.0)
     assert task.k >= 40  # 3 per capsule (16) plus the palm and metacarpal boxes

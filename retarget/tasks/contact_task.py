@@ -56,6 +56,13 @@ class ContactTask(mink.Task):
                 raise RetargetConfigError(f"contact part {i} (bodies {list(bodies)}) has no probe")
             self.parts.append(idx)
         self.k = len(self.parts)
+        # Every part's probes in one padded table (a row repeats its last probe), so the
+        # closest probe of every part is one argmin (the first one on a tie, as per part).
+        width = max(idx.size for idx in self.parts)
+        self._table = np.array(
+            [np.pad(idx, (0, width - idx.size), mode="edge") for idx in self.parts]
+        )
+        self._rows = np.arange(self.k)
         super().__init__(cost=np.full(self.k, float(weight)), gain=1.0)
         self.target_m = float(target_m)
         self.active = np.zeros(self.k, dtype=bool)
@@ -71,11 +78,12 @@ class ContactTask(mink.Task):
     def part_gaps(self, configuration: mink.Configuration) -> NDArray[np.float64]:
         """Signed distance of each part's surface to the object (parts,), metres."""
         _, gap, _ = self.probes.surface_distances(configuration)
-        return np.array([gap[idx].min() for idx in self.parts])
+        return gap[self._table].min(axis=1)
 
     def _closest(self, configuration: mink.Configuration):
         pos, gap, normal = self.probes.surface_distances(configuration)
-        return [int(idx[np.argmin(gap[idx])]) for idx in self.parts], pos, gap, normal
+        closest = self._table[self._rows, np.argmin(gap[self._table], axis=1)]
+        return closest, pos, gap, normal
 
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
         """Gap minus target per active part, 0 for the others (parts,), metres."""
