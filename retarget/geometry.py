@@ -122,6 +122,7 @@ class HullSDF:
         return np.repeat(self.starts[hulls] - firsts, counts) + np.arange(counts.sum())
 
     def __call__(self, points: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        # Imported here: numba takes 0.3 s to import, which fits without an object never pay.
         from semgrasp_env.retarget.hull_kernel import hull_distances
 
         p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)

@@ -22,7 +22,7 @@ __all__ = ["hull_distances", "near_hull_mask"]
 
 
 @numba.njit(cache=True)
-def hull_distances(points, spheres, planes, starts, counts, exact_within_m):  # pragma: no cover
+def hull_distances(points, spheres, planes, starts, counts, exact_within_m):
     """Signed distance and outward normal of each point, ``(d (K,), n (K, 3))``.
 
     Per point: a hull whose bounding sphere is nearer than ``exact_within_m`` gives
@@ -69,7 +69,7 @@ def hull_distances(points, spheres, planes, starts, counts, exact_within_m):  # 
 
 
 @numba.njit(cache=True)
-def near_hull_mask(points, spheres, within_m):  # pragma: no cover
+def near_hull_mask(points, spheres, within_m):
     """Which hulls (H,) have their bounding sphere within ``within_m`` of any point."""
     near = np.zeros(spheres.shape[0], dtype=np.bool_)
     for h in range(spheres.shape[0]):
