@@ -95,6 +95,11 @@ CONTACT_PARTS = _parts()
 _PALM_KEYPOINTS = (5, 9, 17, 13, 1)
 _PALM_JOINTS = (1, 4, 7, 10, 13)
 _AXIS_SAMPLES = 9
+_AXIS_STEPS = np.linspace(0.0, 1.0, _AXIS_SAMPLES)
+# The 15 digit parts' capsules: keypoint segments, radii, whether the segment ends at a tip.
+_SEGMENTS = np.array([p.mano_segment for p in CONTACT_PARTS[1:]])
+_RADII = np.array([p.mano_radius_m for p in CONTACT_PARTS[1:]])
+_TIP_SEGMENT = np.isin(_SEGMENTS[:, 1], (4, 8, 12, 16, 20))
 
 
 def _palm_surface(subdivisions: int = 5) -> NDArray[np.float64]:
@@ -133,22 +138,15 @@ def mano_part_gaps(keypoints: ArrayLike, sdf: SignedDistance) -> NDArray[np.floa
     if kp.shape != (21, 3) or not np.isfinite(kp).all():
         raise RetargetInputError(f"keypoints must be a finite (21, 3) array, got {kp.shape}")
     r, o = _palm_pose(kp)
-    chunks = [_PALM_SURFACE @ r.T + o]
-    radii = [0.0]
-    s = np.linspace(0.0, 1.0, _AXIS_SAMPLES)[:, None]
-    for part in CONTACT_PARTS[1:]:
-        a, b = kp[part.mano_segment[0]], kp[part.mano_segment[1]]
-        if part.mano_segment[1] in (4, 8, 12, 16, 20):  # the cap touches the tip keypoint
-            length = np.linalg.norm(b - a)
-            if length > part.mano_radius_m:
-                b = a + (b - a) * (1.0 - part.mano_radius_m / length)
-        chunks.append(a + s * (b - a))
-        radii.append(part.mano_radius_m)
-    dist, _ = sdf(np.concatenate(chunks))
-    sizes = np.cumsum([0, *(len(c) for c in chunks)])
-    return np.array(
-        [float(dist[sizes[i] : sizes[i + 1]].min()) - radii[i] for i in range(len(chunks))]
-    )
+    a, b = kp[_SEGMENTS[:, 0]], kp[_SEGMENTS[:, 1]]  # (15, 3): the digits' capsule axes
+    length = np.linalg.norm(b - a, axis=1)
+    cut = _TIP_SEGMENT & (length > _RADII)  # a distal capsule's cap touches the tip keypoint
+    b[cut] = a[cut] + (b[cut] - a[cut]) * (1.0 - _RADII[cut] / length[cut])[:, None]
+    axes = a[:, None, :] + _AXIS_STEPS[None, :, None] * (b - a)[:, None, :]
+    palm = _PALM_SURFACE @ r.T + o
+    dist, _ = sdf(np.concatenate([palm, axes.reshape(-1, 3)]))
+    digits = dist[len(palm) :].reshape(len(_SEGMENTS), _AXIS_SAMPLES).min(axis=1) - _RADII
+    return np.concatenate([[dist[: len(palm)].min()], digits])
 
 
 def mano_contacts(

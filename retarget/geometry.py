@@ -42,7 +42,7 @@ class HullSDF:
     with the sphere's normal): the planes of far hulls are not evaluated.
 
     The facets of all hulls are kept in one array, and a call is one compiled pass over
-    the (point, hull) pairs (:mod:`retarget.hull_kernel`).
+    the (point, hull) pairs (:mod:`retarget.kernels`).
 
     Attributes:
         planes: The facets of every hull, hull after hull, (F, 4): unit outward normals
@@ -123,7 +123,7 @@ class HullSDF:
 
     def __call__(self, points: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
         # Imported here: numba takes 0.3 s to import, which fits without an object never pay.
-        from semgrasp_env.retarget.hull_kernel import hull_distances
+        from semgrasp_env.retarget.kernels import hull_distances
 
         p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
         return hull_distances(
@@ -133,7 +133,7 @@ class HullSDF:
     def near_hulls(self, points: ArrayLike, within_m: float) -> NDArray[np.int_]:
         """Indices of the hulls whose bounding sphere lies within ``within_m`` of any of
         ``points`` (K, 3)."""
-        from semgrasp_env.retarget.hull_kernel import near_hull_mask
+        from semgrasp_env.retarget.kernels import near_hull_mask
 
         p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
         return np.flatnonzero(near_hull_mask(p, self.spheres, float(within_m)))

@@ -163,7 +163,7 @@ def _reference_distances(hulls: HullSDF, points):
 
 
 def test_hull_distances_match_a_plain_reference():
-    """The compiled kernel (retarget.hull_kernel) against the contract written out in
+    """The compiled kernel (retarget.kernels) against the contract written out in
     numpy: random convex pieces, points inside, near and far (beyond exact_within_m)."""
     rng = np.random.default_rng(3)
     pieces = [rng.normal(scale=0.02, size=(12, 3)) + rng.uniform(-0.1, 0.1, 3) for _ in range(9)]
@@ -193,6 +193,29 @@ def test_hull_distances_match_a_plain_reference():
     np.testing.assert_allclose(n_f @ rot.T, n, atol=1e-12)
     with pytest.raises(RetargetInputError, match="bounding sphere"):
         HullSDF(equations=sdf.equations, spheres=sdf.spheres[:-1])
+
+
+def test_probe_centres_and_jacobians_match_mujoco(model):
+    """The compiled probe centres and ``n^T J_p`` rows (retarget.kernels) against the
+    geoms' frames and ``mj_jac`` at each probe, over random hand poses."""
+    task = PenetrationTask(model, weight=1.0)
+    rng = np.random.default_rng(5)
+    jacp = np.zeros((3, model.nv))
+    for seed in range(4):
+        cfg = _config(model, seed)
+        d = cfg.data
+        rot = d.geom_xmat[task.geom_ids].reshape(-1, 3, 3)
+        centres = d.geom_xpos[task.geom_ids] + np.einsum("pij,pj->pi", rot, task.local_points)
+        pos = task.probe_positions(cfg)
+        np.testing.assert_allclose(pos, centres, atol=1e-15)
+        normal = rng.normal(size=pos.shape)
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        probes = rng.choice(task.k, size=40, replace=False)
+        rows = task.probe_jacobians(cfg, probes, pos, normal)
+        for row, i in zip(rows, probes, strict=True):
+            mujoco.mj_jac(model, d, jacp, None, pos[i], int(task.probe_bodies[i]))
+            np.testing.assert_allclose(row, normal[i] @ jacp, atol=1e-12)
+        assert np.abs(rows[:, 6:]).max() > 1e-3  # the fingers' joints move their probes
 
 
 def test_penetration_probes_cover_the_hand(model):

@@ -63,6 +63,7 @@ class ContactTask(mink.Task):
             [np.pad(idx, (0, width - idx.size), mode="edge") for idx in self.parts]
         )
         self._rows = np.arange(self.k)
+        self._memo: tuple[tuple, NDArray[np.int_]] | None = None  # (distances, closest)
         super().__init__(cost=np.full(self.k, float(weight)), gain=1.0)
         self.target_m = float(target_m)
         self.active = np.zeros(self.k, dtype=bool)
@@ -81,9 +82,11 @@ class ContactTask(mink.Task):
         return gap[self._table].min(axis=1)
 
     def _closest(self, configuration: mink.Configuration):
-        pos, gap, normal = self.probes.surface_distances(configuration)
-        closest = self._table[self._rows, np.argmin(gap[self._table], axis=1)]
-        return closest, pos, gap, normal
+        distances = self.probes.surface_distances(configuration)  # one tuple per configuration
+        if self._memo is None or self._memo[0] is not distances:
+            gap = distances[1]
+            self._memo = (distances, self._table[self._rows, np.argmin(gap[self._table], axis=1)])
+        return (self._memo[1], *distances)
 
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
         """Gap minus target per active part, 0 for the others (parts,), metres."""
@@ -98,7 +101,6 @@ class ContactTask(mink.Task):
         if self.probes.sdf is None or not self.active.any():
             return self._jac
         closest, pos, _, normal = self._closest(configuration)
-        for row in np.flatnonzero(self.active):
-            i = closest[row]
-            self._jac[row] = self.probes.probe_jacobian(configuration, i, pos[i], normal[i])
+        rows = np.flatnonzero(self.active)
+        self._jac[rows] = self.probes.probe_jacobians(configuration, closest[rows], pos, normal)
         return self._jac

@@ -97,8 +97,22 @@ class PenetrationTask(mink.Task):
         self.nv = model.nv
         self.probe_bodies = model.geom_bodyid[self.geom_ids]
         self._jac = np.zeros((self.k, model.nv))
-        self._jacp = np.zeros((3, model.nv))
         self._cache: tuple[bytes, tuple] | None = None
+        # probe_jacobians: each dof's joint and whether it is a hinge (else a slide), and
+        # which dofs move each probe (those of its body and of the body's ancestors).
+        types = model.jnt_type[model.dof_jntid]
+        hinge, slide = mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE
+        if not np.isin(types, [hinge, slide]).all():
+            raise RetargetConfigError("PenetrationTask needs a model of hinge and slide joints")
+        self._dof_joint = np.ascontiguousarray(model.dof_jntid, dtype=np.int64)
+        self._dof_hinge = types == hinge
+        moves = np.zeros((model.nbody, model.nv), dtype=bool)
+        for body in range(model.nbody):
+            b = body
+            while b > 0:
+                moves[body, model.dof_bodyid == b] = True
+                b = model.body_parentid[b]
+        self._probe_moves = moves[self.probe_bodies]
 
     def set_sdf(self, sdf: SignedDistance | None) -> None:
         """Set the object's signed distance, in the frame the configuration lives in."""
@@ -125,9 +139,12 @@ class PenetrationTask(mink.Task):
 
     def probe_positions(self, configuration: mink.Configuration) -> NDArray[np.float64]:
         """World positions of the probe centres (P, 3)."""
-        d = configuration.data
-        rot = d.geom_xmat[self.geom_ids].reshape(-1, 3, 3)
-        return d.geom_xpos[self.geom_ids] + np.einsum("pij,pj->pi", rot, self.local_points)
+        return self._centres(configuration.data)
+
+    def _centres(self, data: mujoco.MjData) -> NDArray[np.float64]:
+        from semgrasp_env.retarget.kernels import probe_centres
+
+        return probe_centres(data.geom_xpos, data.geom_xmat, self.geom_ids, self.local_points)
 
     def surface_distances(self, configuration: mink.Configuration):
         """``(centres (P, 3), sphere-surface distances sdf - r (P,), normals (P, 3))`` at
@@ -139,11 +156,17 @@ class PenetrationTask(mink.Task):
             self._cache = (key, (pos, np.asarray(dist) - self.radii, np.asarray(normal)))
         return self._cache[1]
 
-    def probe_jacobian(self, configuration: mink.Configuration, i: int, pos, normal):
-        """``n^T J_p`` of probe ``i``: how its signed distance changes with the joints."""
-        body = int(self.probe_bodies[i])
-        mujoco.mj_jac(self._model, configuration.data, self._jacp, None, pos, body)
-        return normal @ self._jacp
+    def probe_jacobians(self, configuration: mink.Configuration, probes, pos, normal):
+        """``n^T J_p`` of the probes ``probes`` (indices), with ``pos`` (P, 3) and
+        ``normal`` (P, 3) those of every probe: how each one's signed distance changes
+        with the joints, (len(probes), nv) (:func:`retarget.kernels.normal_jacobians`)."""
+        from semgrasp_env.retarget.kernels import normal_jacobians
+
+        d = configuration.data
+        return normal_jacobians(
+            np.asarray(probes, dtype=np.int64), pos, normal, self._probe_moves,
+            self._dof_joint, self._dof_hinge, d.xanchor, d.xaxis,
+        )  # fmt: skip
 
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
         """Penetration beyond the allowance per probe (P,), metres."""
@@ -158,8 +181,8 @@ class PenetrationTask(mink.Task):
         if self.sdf is None:
             return self._jac
         pos, gap, normal = self.surface_distances(configuration)
-        for i in np.flatnonzero(-self.allowance - gap > 0):
-            self._jac[i] = -self.probe_jacobian(configuration, i, pos[i], normal[i])
+        deep = np.flatnonzero(-self.allowance - gap > 0)
+        self._jac[deep] = -self.probe_jacobians(configuration, deep, pos, normal)
         return self._jac
 
     def depth(self, configuration: mink.Configuration) -> float:
@@ -174,7 +197,5 @@ class PenetrationTask(mink.Task):
         data = mujoco.MjData(self._model)
         data.qpos[:] = qpos
         mujoco.mj_kinematics(self._model, data)
-        rot = data.geom_xmat[self.geom_ids].reshape(-1, 3, 3)
-        pos = data.geom_xpos[self.geom_ids] + np.einsum("pij,pj->pi", rot, self.local_points)
-        dist, _ = sdf(pos)
+        dist, _ = sdf(self._centres(data))
         return max(0.0, float(np.max(self.radii - dist)))
