@@ -41,9 +41,11 @@ def hull_distances(points, spheres, planes, starts, counts, exact_within_m):
         far, far_hull, far_reach = np.inf, -1, 1.0  # nearest far hull's sphere
         for h in range(spheres.shape[0]):
             dx, dy, dz = x - spheres[h, 0], y - spheres[h, 1], z - spheres[h, 2]
-            reach = np.sqrt(dx * dx + dy * dy + dz * dz)
-            bound = reach - spheres[h, 3]
-            if bound < exact_within_m:
+            square = dx * dx + dy * dy + dz * dz
+            near = spheres[h, 3] + exact_within_m
+            # Squares first: most hulls are neither near nor the nearest far one so far,
+            # and for those no square root is taken.
+            if near > 0.0 and square < near * near:
                 value, top = -np.inf, starts[h]
                 for f in range(starts[h], starts[h] + counts[h]):
                     v = planes[f, 0] * x + planes[f, 1] * y + planes[f, 2] * z + planes[f, 3]
@@ -51,8 +53,11 @@ def hull_distances(points, spheres, planes, starts, counts, exact_within_m):
                         value, top = v, f
                 if value < best:
                     best, face = value, top
-            elif bound < far:
-                far, far_hull, far_reach = bound, h, reach
+            elif far == np.inf or square < (far + spheres[h, 3]) ** 2:
+                reach = np.sqrt(square)
+                bound = reach - spheres[h, 3]
+                if bound < far:
+                    far, far_hull, far_reach = bound, h, reach
         if best < far:
             distance[i] = best
             normal[i, 0], normal[i, 1], normal[i, 2] = (
