@@ -207,8 +207,8 @@ def dexycb_section(labels: Path, meshes: Path, lift: bool, workers: int | None) 
     measured_only = RetargetConfig(contact_iterations=0)  # the keypoint fit, measured
     print(f"   {'':22} {'contacts':>8} {'<=1mm':>6} {'>1mm in':>7} {'pen p50':>7} {'pen p95':>7} "
           f"{'tip med':>7} {'free tip':>8} {'ms':>6}")  # fmt: skip
-    # Once first, untimed: loads the compiled hull-distance kernel (numba's cache; it
-    # compiles there on a machine's first run, about 1 s).
+    # Once first, untimed: loads the contact stage's compiled kernels from numba's cache
+    # (compiled into it on a machine's first run, a few seconds).
     retarget_grasps(grasps[:1], with_object=True, assets=assets)
     for name, config in (("keypoints only", measured_only), ("contact stage", None)):
         t0 = time.perf_counter()
