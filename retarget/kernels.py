@@ -4,9 +4,9 @@ The contact stage evaluates the object's distance at ~200 probe spheres of the S
 on every iteration, each probe near a few of the object's tens of hulls, and the Jacobians
 of the probes that touch or penetrate. In numpy that is a loop over hulls of small array
 operations (half the time of a fit with the object, ``benchmarks/retargeting.py
---dexycb``) and one ``mj_jac`` call per probe; compiled with numba (``cache=True``:
-compiled once per machine, a few seconds, then loaded from numba's cache), each is one
-pass giving the same numbers.
+--dexycb``) and one ``mj_jac`` call per probe; compiled with numba (cached: compiled
+once per machine, a few seconds, then loaded from numba's cache), each is one pass giving
+the same numbers.
 
 Hull arrays (all C-contiguous): ``spheres`` (H, 4) a bounding sphere (x, y, z, radius) per
 hull; ``planes`` (F, 4) every hull's facets ``n . x + d <= 0`` (unit outward normal,
@@ -22,7 +22,19 @@ import numpy as np
 __all__ = ["hull_distances", "near_hull_mask", "normal_jacobians", "probe_centres"]
 
 
-@numba.njit(cache=True)
+def _compiled(func):
+    """``numba.njit`` with numba's on-disk cache, or without it where numba finds no
+    writable place for one (neither beside this file nor in the user's cache directory,
+    e.g. a read-only install run with no home): then each process compiles anew."""
+    try:
+        return numba.njit(cache=True)(func)
+    except RuntimeError as exc:
+        if "cannot cache" not in str(exc):
+            raise
+        return numba.njit(func)
+
+
+@_compiled
 def hull_distances(points, spheres, planes, starts, counts, exact_within_m):
     """Signed distance and outward normal of each point, ``(d (K,), n (K, 3))``.
 
@@ -74,7 +86,7 @@ def hull_distances(points, spheres, planes, starts, counts, exact_within_m):
     return distance, normal
 
 
-@numba.njit(cache=True)
+@_compiled
 def near_hull_mask(points, spheres, within_m):
     """Which hulls (H,) have their bounding sphere within ``within_m`` of any point."""
     near = np.zeros(spheres.shape[0], dtype=np.bool_)
@@ -89,7 +101,7 @@ def near_hull_mask(points, spheres, within_m):
     return near
 
 
-@numba.njit(cache=True)
+@_compiled
 def probe_centres(geom_xpos, geom_xmat, geom_ids, local):
     """World positions (P, 3) of points ``local`` (P, 3) fixed in geoms ``geom_ids`` (P,),
     from MuJoCo's ``geom_xpos`` (G, 3) and ``geom_xmat`` (G, 9)."""
@@ -105,7 +117,7 @@ def probe_centres(geom_xpos, geom_xmat, geom_ids, local):
     return out
 
 
-@numba.njit(cache=True)
+@_compiled
 def normal_jacobians(rows, pos, normal, moves, dof_joint, dof_hinge, xanchor, xaxis):
     """``n^T J_p`` of points ``pos[rows]`` along ``normal[rows]``: how each one's distance
     along its normal changes with the joints, (len(rows), nv).

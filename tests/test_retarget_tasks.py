@@ -195,6 +195,25 @@ def test_hull_distances_match_a_plain_reference():
         HullSDF(equations=sdf.equations, spheres=sdf.spheres[:-1])
 
 
+def test_the_kernels_work_where_numba_cannot_cache():
+    """Where numba finds no writable cache location (a read-only install run without a
+    home), the kernels compile in the process instead of failing at import."""
+    import subprocess
+    import sys
+
+    code = (
+        "from numba.core.caching import CacheImpl\n"
+        "CacheImpl._locator_classes = []  # numba finds no writable cache location\n"
+        "import numpy as np\n"
+        "from semgrasp_env.retarget import HullSDF\n"
+        "box = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])\n"
+        "print(HullSDF([0.1 * box])(np.zeros((1, 3)))[0][0])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert float(out.stdout) == pytest.approx(-0.1)
+
+
 def test_probe_centres_and_jacobians_match_mujoco(model):
     """The compiled probe centres and ``n^T J_p`` rows (retarget.kernels) against the
     geoms' frames and ``mj_jac`` at each probe, over random hand poses."""
