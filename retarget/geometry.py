@@ -96,7 +96,7 @@ class HullSDF:
         """Store the facets, hull sizes and spheres as the compiled kernels take them."""
         self.planes = np.ascontiguousarray(planes, dtype=float)
         self.counts = np.ascontiguousarray(counts, dtype=np.int64)
-        self.starts = np.concatenate([[0], np.cumsum(self.counts)[:-1]])
+        self.starts = _firsts(self.counts)
         self.spheres = np.ascontiguousarray(spheres, dtype=float)
         if self.spheres.shape != (self.counts.size, 4):
             raise RetargetInputError(
@@ -118,8 +118,7 @@ class HullSDF:
     def _rows(self, hulls: NDArray[np.int_]) -> NDArray[np.int_]:
         """The rows of :attr:`planes` of ``hulls``, hull after hull."""
         counts = self.counts[hulls]
-        firsts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        return np.repeat(self.starts[hulls] - firsts, counts) + np.arange(counts.sum())
+        return np.repeat(self.starts[hulls] - _firsts(counts), counts) + np.arange(counts.sum())
 
     def __call__(self, points: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
         # Imported here: numba takes 0.3 s to import, which fits without an object never pay.
@@ -165,6 +164,11 @@ class HullSDF:
         return HullSDF._from_planes(
             planes, self.counts, np.column_stack([centres, self.spheres[:, 3]])
         )
+
+
+def _firsts(counts: NDArray[np.int_]) -> NDArray[np.int_]:
+    """Where each of consecutive blocks of ``counts`` rows starts (an exclusive cumsum)."""
+    return np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
 
 
 def _rowwise(a: NDArray, m: NDArray) -> NDArray:
