@@ -24,6 +24,7 @@ from semgrasp_env.retarget.errors import FitsFileError, RetargetConfigError, Ret
 from semgrasp_env.retarget.fit import ShadowFit
 from semgrasp_env.retarget.fits_io import load_fits, save_fits
 from semgrasp_env.retarget.geometry import HullSDF, SignedDistance, as_signed_distance
+from semgrasp_env.retarget.joint_range_limit import JointRangeLimit
 from semgrasp_env.retarget.keypoint_map import (
     KEYPOINT_MAP,
     keypoints_from_targets,
@@ -40,6 +41,7 @@ __all__ = [
     "CouplingLimit",
     "FitsFileError",
     "HullSDF",
+    "JointRangeLimit",
     "RetargetConfig",
     "RetargetConfigError",
     "RetargetInputError",

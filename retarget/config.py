@@ -106,7 +106,8 @@ class RetargetConfig:
             while targets are far, e.g. unreachable).
         unreachable_tip_m: A fit is flagged unreachable when a fingertip residual
             exceeds this, metres.
-        solver: qpsolvers backend used by mink.
+        solver: The QP backend: ``"daqp"`` (called directly, :func:`retarget.qp.solve_step`)
+            or another installed qpsolvers backend.
     """
 
     keypoint_sites: tuple[str, ...] = KEYPOINT_SITES
@@ -171,6 +172,15 @@ class RetargetConfig:
                     raise RetargetConfigError(
                         f"RetargetConfig.solver must name a qpsolvers backend, got {value!r}"
                     )
+                if value != "daqp":
+                    import qpsolvers
+
+                    if value not in qpsolvers.available_solvers:
+                        raise RetargetConfigError(
+                            f"RetargetConfig.solver {value!r} is not an installed qpsolvers "
+                            f"backend (installed: {', '.join(qpsolvers.available_solvers)}); "
+                            "install it (e.g. pip install qpsolvers[proxqp]) or use 'daqp'"
+                        )
             elif f.name == "keypoint_sites":
                 if (
                     not isinstance(value, tuple)

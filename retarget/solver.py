@@ -11,13 +11,15 @@ Per grasp (see :meth:`Retargeter.fit`):
    against an open start). The solve runs in that initial wrist frame, so the wrist's
    Euler hinges start at 0, far from their gimbal lock, and the targets are expressed
    there.
-3. Iterations of :func:`mink.solve_ik` (one QP each, dt = 1, i.e. Gauss-Newton steps)
+3. Iterations of :func:`retarget.qp.solve_step` (one QP each, dt = 1, i.e. Gauss-Newton
+   steps: the QP and the step of :func:`mink.solve_ik`, bit for bit, with less wrapping)
    over the tasks: keypoints (:class:`retarget.tasks.KeypointTask`), palm orientation
    (:class:`mink.FrameTask`), joint-limit loss (:class:`retarget.tasks.JointLimitTask`),
    distal coupling (:class:`retarget.tasks.CouplingTask`), posture
-   (:class:`mink.PostureTask`); limits: mink's hard :class:`mink.ConfigurationLimit`
-   and the exact :class:`retarget.CouplingLimit`. Stops after ``max_iterations`` or when
-   the largest step is below ``step_tol_rad``.
+   (:class:`retarget.tasks.PostureTask`); limits: the joints' hard ranges
+   (:class:`retarget.JointRangeLimit`, mink's ``ConfigurationLimit`` computed in one
+   vector expression) and the exact :class:`retarget.CouplingLimit`. Stops after
+   ``max_iterations`` or when the largest step is below ``step_tol_rad``.
 4. With an object, the contact stage: the MANO parts within ``contact_threshold_m`` of
    it are found from the keypoints (:mod:`retarget.contact_map`); up to
    ``contact_iterations`` more iterations add the contact task
@@ -50,13 +52,16 @@ from semgrasp_env.retarget.coupling_limit import CouplingLimit
 from semgrasp_env.retarget.errors import RetargetInputError
 from semgrasp_env.retarget.fit import ShadowFit
 from semgrasp_env.retarget.geometry import HullSDF, SignedDistance, transformed
+from semgrasp_env.retarget.joint_range_limit import JointRangeLimit
 from semgrasp_env.retarget.keypoint_map import keypoint_weights, targets_from_keypoints
+from semgrasp_env.retarget.qp import solve_step
 from semgrasp_env.retarget.tasks import (
     ContactTask,
     CouplingTask,
     JointLimitTask,
     KeypointTask,
     PenetrationTask,
+    PostureTask,
 )
 
 from semgrasp_env.mano.constants import TIP_KEYPOINTS
@@ -163,16 +168,16 @@ class Retargeter:
         wrist_dofs = self._wrist_dofs()
         posture_cost = np.full(self.model.nv, config.posture_weight)
         posture_cost[wrist_dofs] = 0.0
-        self.posture_task = mink.PostureTask(self.model, cost=posture_cost)
+        self.posture_task = PostureTask(self.model, cost=posture_cost)
         self.neutral = self._neutral()
         self.posture_task.set_target(self.neutral)
         # Sequences: the joint change from the previous frame (wrist translation in m).
-        self.velocity_task = mink.PostureTask(
+        self.velocity_task = PostureTask(
             self.model, cost=np.full(self.model.nv, config.velocity_weight)
         )
         wrist_cost = np.zeros(self.model.nv)
         wrist_cost[wrist_dofs] = config.contact_wrist_weight
-        self.wrist_task = mink.PostureTask(self.model, cost=wrist_cost)
+        self.wrist_task = PostureTask(self.model, cost=wrist_cost)
         self.tasks: list[mink.Task] = [self.keypoint_task, self.palm_task, self.posture_task]
         if config.limit_weight > 0:
             self.tasks.append(
@@ -180,7 +185,7 @@ class Retargeter:
             )
         if config.coupling_weight > 0:
             self.tasks.append(CouplingTask(self.coupling, config.coupling_weight))
-        self.limits: list[mink.Limit] = [mink.ConfigurationLimit(self.model)]
+        self.limits: list[mink.Limit] = [JointRangeLimit(self.model)]
         if config.hard_coupling:
             self.limits.append(CouplingLimit(self.coupling))
         self.penetration_task = PenetrationTask(
@@ -413,14 +418,7 @@ class Retargeter:
             if done is not None and done():
                 return i, False
             try:
-                v = mink.solve_ik(
-                    configuration,
-                    tasks,
-                    1.0,
-                    cfg.solver,
-                    damping=cfg.damping,
-                    limits=self.limits,
-                )
+                v = solve_step(configuration, tasks, self.limits, cfg.damping, cfg.solver)
             except mink.NoSolutionFound:
                 return i, True
             configuration.integrate_inplace(v, step)

@@ -147,6 +147,8 @@ def test_config_is_validated_and_never_mutated():
         RetargetConfig(limit_weight=float("nan"))
     with pytest.raises(RetargetConfigError, match="21 site names"):
         RetargetConfig(keypoint_sites=("kp_wrist",))
+    with pytest.raises(RetargetConfigError, match="not an installed qpsolvers backend"):
+        RetargetConfig(solver="no-such-solver")
     sites = list(RetargetConfig().keypoint_sites)
     sites[3] = "no_such_site"
     with pytest.raises(RetargetConfigError, match="no site 'no_such_site'"):

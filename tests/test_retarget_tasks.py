@@ -10,9 +10,17 @@ from semgrasp_env.retarget.coupling import coupling_from_model
 from semgrasp_env.retarget.coupling_limit import CouplingLimit
 from semgrasp_env.retarget.errors import RetargetConfigError, RetargetInputError
 from semgrasp_env.retarget.geometry import HullSDF, transformed
+from semgrasp_env.retarget.joint_range_limit import JointRangeLimit
 from semgrasp_env.retarget.keypoint_map import KEYPOINT_CLASSES, keypoint_weights
+from semgrasp_env.retarget.qp import solve_step
 from semgrasp_env.retarget.samples import natural_mano_grasps
-from semgrasp_env.retarget.tasks import CouplingTask, JointLimitTask, KeypointTask, PenetrationTask
+from semgrasp_env.retarget.tasks import (
+    CouplingTask,
+    JointLimitTask,
+    KeypointTask,
+    PenetrationTask,
+    PostureTask,
+)
 
 from semgrasp_env import retarget, shadow
 from semgrasp_env.shadow.constants import KEYPOINT_SITES, TIP_SITES
@@ -114,6 +122,92 @@ def test_coupling_task_and_limit(model):
     cfg.integrate_inplace(v, 1.0)
     assert np.all(coupling.violation(cfg.q) <= 1e-9)
     assert coupling.violation(q)[2] > 0.005
+
+
+def test_cheap_residuals_equal_minks_generic_ones(model):
+    """The tasks that form their weighted residual directly (the fit's per-iteration cost)
+    give exactly what mink's generic path (error, Jacobian, weighting) gives."""
+    generic = mink.Task.compute_qp_residual
+    coupling = coupling_from_model(model)
+    limit_task = JointLimitTask(model, weight=3.0, margin=0.1)
+    cost = np.linspace(0.0, 2.0, model.nv)
+    ours, theirs = PostureTask(model, cost=cost), mink.PostureTask(model, cost=cost)
+    for seed in range(3):
+        cfg = _config(model, seed)
+        target = _config(model, seed + 10).q
+        ours.set_target(target)
+        theirs.set_target(target)
+        pairs = [
+            (ours.compute_qp_residual(cfg), theirs.compute_qp_residual(cfg)),
+            (limit_task.compute_qp_residual(cfg), generic(limit_task, cfg)),
+        ]
+        for task in (CouplingTask(coupling, 2.0), CouplingTask(coupling, 2.0)):
+            task.lm_damping = 0.5 * seed  # the LM term too
+            pairs.append((task.compute_qp_residual(cfg), generic(task, cfg)))
+        for (w1, e1, mu1), (w2, e2, mu2) in pairs:
+            assert np.array_equal(w1, w2) and np.array_equal(e1, e2) and mu1 == mu2
+    assert np.count_nonzero(limit_task.compute_qp_residual(cfg)[0]) > 0  # some joints near
+    ours.set_cost(2 * cost)  # a new cost reaches the kept weighted Jacobian
+    theirs.set_cost(2 * cost)
+    assert np.array_equal(ours.compute_qp_residual(cfg)[0], theirs.compute_qp_residual(cfg)[0])
+    ball = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><body><joint type="ball"/><geom size=".1"/></body></worldbody></mujoco>'
+    )
+    with pytest.raises(RetargetConfigError, match="hinge and slide"):
+        PostureTask(ball, cost=1.0)
+
+
+def test_joint_range_limit_equals_minks_configuration_limit(model):
+    ours, theirs = JointRangeLimit(model), mink.ConfigurationLimit(model)
+    for seed in range(3):
+        cfg = _config(model, seed)
+        a, b = ours.compute_qp_inequalities(cfg, 1.0), theirs.compute_qp_inequalities(cfg, 1.0)
+        assert np.array_equal(a.G, b.G) and np.array_equal(a.h, b.h)
+    ball = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><body><joint type="ball" range="0 1"/><geom size=".1"/></body>'
+        "</worldbody></mujoco>"
+    )
+    with pytest.raises(RetargetConfigError, match="ball or free"):
+        JointRangeLimit(ball)
+    with pytest.raises(RetargetConfigError, match="gain"):
+        JointRangeLimit(model, gain=0.0)
+
+
+def test_solve_step_equals_mink_solve_ik(model, monkeypatch):
+    """One iteration of the fit, the contact stage's tasks included, takes exactly the
+    step mink.solve_ik takes; other qpsolvers backends get the same QP."""
+    solver = retarget.RetargetConfig().build()
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    solver.penetration_task.set_sdf(HullSDF([corners * 0.03]))
+    solver.contact_task.set_active(np.arange(solver.contact_task.k) % 3 == 0)
+    tasks = [*solver.tasks, solver.penetration_task, solver.contact_task]
+    solver.keypoint_task.lm_damping = 1e-3  # a task's LM term (mu) in the QP too
+    for seed in range(3):
+        cfg = _config(model, seed)
+        solver.set_targets(_config(model, seed + 5).data.site_xpos[solver.keypoint_task.site_ids])
+        cfg.update(np.clip(cfg.q, *model.jnt_range.T))
+        step = solve_step(cfg, tasks, solver.limits, 1e-6)
+        want = mink.solve_ik(cfg, tasks, 1.0, "daqp", damping=1e-6, limits=solver.limits)
+        assert np.array_equal(step, want)
+        minks_limits = [mink.ConfigurationLimit(model), *solver.limits[1:]]
+        want = mink.solve_ik(cfg, tasks, 1.0, "daqp", damping=1e-6, limits=minks_limits)
+        assert np.array_equal(step, want)
+    assert np.abs(solver.penetration_task.compute_error(cfg)).max() > 0  # the hand is in it
+    import qpsolvers
+
+    direct = qpsolvers.solve_qp
+    monkeypatch.setattr(qpsolvers, "solve_qp", lambda *args, solver: direct(*args, solver="daqp"))
+    other = solve_step(cfg, tasks, solver.limits, 1e-6, solver="another backend")
+    np.testing.assert_allclose(other, step, atol=1e-12)
+
+    class Contradiction(mink.Limit):  # dq_0 <= -1 and dq_0 >= 1
+        def compute_qp_inequalities(self, configuration, dt):
+            g = np.zeros((2, model.nv))
+            g[:, 0] = [1.0, -1.0]
+            return mink.Constraint(G=g, h=np.array([-1.0, -1.0]))
+
+    with pytest.raises(mink.NoSolutionFound):
+        solve_step(cfg, tasks, [*solver.limits, Contradiction()], 1e-6)
 
 
 def test_hull_sdf_of_a_box():

@@ -37,3 +37,13 @@ class CouplingTask(mink.Task):
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
         """The tendons' constant length Jacobian (T, nv)."""
         return self.coupling.dof_matrix
+
+    def compute_qp_residual(
+        self, configuration: mink.Configuration
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """mink's weighted residual ``(cost J, -cost e, mu)`` without its generic
+        steps (the same values)."""
+        error = self.compute_error(configuration)
+        weighted = self.cost * (-self.gain * error)
+        mu = self.lm_damping * float(weighted @ weighted) if self.lm_damping else 0.0
+        return self.cost[:, None] * self.coupling.dof_matrix, weighted, mu

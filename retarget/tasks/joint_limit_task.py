@@ -15,7 +15,7 @@ class JointLimitTask(mink.Task):
 
     Per joint, with range [lo, hi], the error is ``q - clip(q, lo + margin, hi - margin)``:
     zero in the comfortable band, growing linearly (cost quadratically) as the joint nears
-    its limit and beyond it. It complements mink's hard :class:`mink.ConfigurationLimit`
+    its limit and beyond it. It complements the hard :class:`retarget.JointRangeLimit`
     (which only stops a joint at the limit): the loss keeps the fit off the limits, where
     a physical hand's position actuators saturate. Its Jacobian is 1 on the active rows.
 
@@ -58,6 +58,7 @@ class JointLimitTask(mink.Task):
         self.upper = rng[:, 1] - margin
         self._rows = np.arange(self.k)
         self._jac = np.zeros((self.k, model.nv))
+        self._weighted_jac = np.zeros((self.k, model.nv))
 
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
         """Distance beyond the band per joint (k,), rad or m (signed)."""
@@ -70,3 +71,16 @@ class JointLimitTask(mink.Task):
         active = (q < self.lower) | (q > self.upper)
         self._jac[self._rows, self.dof_adr] = active
         return self._jac
+
+    def compute_qp_residual(
+        self, configuration: mink.Configuration
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """mink's weighted residual ``(cost J, -cost e, mu)`` with the Jacobian's few
+        non-zeros written straight into the weighted one (the same values)."""
+        q = configuration.data.qpos[self.qpos_adr]
+        error = q - np.clip(q, self.lower, self.upper)
+        active = (q < self.lower) | (q > self.upper)
+        self._weighted_jac[self._rows, self.dof_adr] = self.cost * active
+        weighted = self.cost * (-self.gain * error)
+        mu = self.lm_damping * float(weighted @ weighted) if self.lm_damping else 0.0
+        return self._weighted_jac, weighted, mu
