@@ -157,6 +157,26 @@ def test_cheap_residuals_equal_minks_generic_ones(model):
         PostureTask(ball, cost=1.0)
 
 
+def test_penetration_residual_is_minks_without_its_zero_rows(model):
+    """The penetration loss hands the QP only its penetrating probes' rows: exactly the
+    non-zero rows of mink's generic residual, so the same QP."""
+    task = PenetrationTask(model, weight=2.0, clearance=0.001)
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    task.set_weights(np.linspace(1.0, 3.0, task.k))
+    for seed in range(3):
+        cfg = _config(model, seed)
+        centre = task.probe_positions(cfg)[task.k // 2]  # a box around part of the hand
+        task.set_sdf(HullSDF([corners * 0.03 + centre]))
+        w, e, mu = task.compute_qp_residual(cfg)
+        w_all, e_all, mu_all = mink.Task.compute_qp_residual(task, cfg)
+        deep = np.flatnonzero(e_all)
+        assert 0 < deep.size < task.k  # some probes inside the box, most not
+        assert np.array_equal(w, w_all[deep]) and np.array_equal(e, e_all[deep])
+        assert not w_all[np.setdiff1d(np.arange(task.k), deep)].any() and mu == mu_all
+    task.set_sdf(None)
+    assert task.compute_qp_residual(cfg)[0].shape == (0, model.nv)
+
+
 def test_joint_range_limit_equals_minks_configuration_limit(model):
     ours, theirs = JointRangeLimit(model), mink.ConfigurationLimit(model)
     for seed in range(3):

@@ -199,3 +199,19 @@ class PenetrationTask(mink.Task):
         mujoco.mj_kinematics(self._model, data)
         dist, _ = sdf(self._centres(data))
         return max(0.0, float(np.max(self.radii - dist)))
+
+    def compute_qp_residual(
+        self, configuration: mink.Configuration
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """mink's weighted residual ``(cost J, -cost e, mu)`` of the penetrating probes
+        only: the other rows are zero in both, so the QP is the same, with fewer rows."""
+        if self.sdf is None:
+            return np.zeros((0, self._model.nv)), np.zeros(0), 0.0
+        pos, gap, normal = self.surface_distances(configuration)
+        excess = -self.allowance - gap
+        deep = np.flatnonzero(excess > 0)
+        cost = self.cost[deep]
+        weighted_jac = cost[:, None] * -self.probe_jacobians(configuration, deep, pos, normal)
+        weighted = cost * (-self.gain * excess[deep])
+        mu = self.lm_damping * float(weighted @ weighted) if self.lm_damping else 0.0
+        return weighted_jac, weighted, mu
