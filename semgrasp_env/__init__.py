@@ -6,7 +6,7 @@ into physics with a MANO-like or Shadow hand, and score them by lift success.
 
 from __future__ import annotations
 
-__version__ = "0.3.2"
+__version__ = "0.3.3"
 
 from semgrasp_env._headless import choose_backend
 
