@@ -5,6 +5,7 @@ from __future__ import annotations
 import mink
 import numpy as np
 from semgrasp_env.retarget.coupling import Coupling
+from semgrasp_env.retarget.tasks.residual import weighted_error
 
 __all__ = ["CouplingTask"]
 
@@ -43,7 +44,5 @@ class CouplingTask(mink.Task):
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """mink's weighted residual ``(cost J, -cost e, mu)`` without its generic
         steps (the same values)."""
-        error = self.compute_error(configuration)
-        weighted = self.cost * (-self.gain * error)
-        mu = self.lm_damping * float(weighted @ weighted) if self.lm_damping else 0.0
+        weighted, mu = weighted_error(self, self.compute_error(configuration))
         return self.cost[:, None] * self.coupling.dof_matrix, weighted, mu

@@ -6,6 +6,7 @@ import mink
 import mujoco
 import numpy as np
 from semgrasp_env.retarget.errors import RetargetConfigError
+from semgrasp_env.retarget.tasks.residual import weighted_error
 
 __all__ = ["JointLimitTask"]
 
@@ -77,10 +78,7 @@ class JointLimitTask(mink.Task):
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """mink's weighted residual ``(cost J, -cost e, mu)`` with the Jacobian's few
         non-zeros written straight into the weighted one (the same values)."""
-        q = configuration.data.qpos[self.qpos_adr]
-        error = q - np.clip(q, self.lower, self.upper)
-        active = (q < self.lower) | (q > self.upper)
-        self._weighted_jac[self._rows, self.dof_adr] = self.cost * active
-        weighted = self.cost * (-self.gain * error)
-        mu = self.lm_damping * float(weighted @ weighted) if self.lm_damping else 0.0
+        error = self.compute_error(configuration)  # non-zero exactly beyond the band
+        self._weighted_jac[self._rows, self.dof_adr] = self.cost * (error != 0)
+        weighted, mu = weighted_error(self, error)
         return self._weighted_jac, weighted, mu

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from semgrasp_env.retarget.errors import RetargetConfigError, RetargetInputError
 from semgrasp_env.retarget.geometry import SignedDistance
+from semgrasp_env.retarget.tasks.residual import weighted_error
 
 __all__ = ["PenetrationTask", "probe_spheres"]
 
@@ -212,6 +213,5 @@ class PenetrationTask(mink.Task):
         deep = np.flatnonzero(excess > 0)
         cost = self.cost[deep]
         weighted_jac = cost[:, None] * -self.probe_jacobians(configuration, deep, pos, normal)
-        weighted = cost * (-self.gain * excess[deep])
-        mu = self.lm_damping * float(weighted @ weighted) if self.lm_damping else 0.0
+        weighted, mu = weighted_error(self, excess[deep], cost)
         return weighted_jac, weighted, mu

@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 from semgrasp_env.retarget.errors import RetargetConfigError
+from semgrasp_env.retarget.tasks.residual import weighted_error
 
 __all__ = ["PostureTask"]
 
@@ -52,6 +53,5 @@ class PostureTask(mink.PostureTask):
         """mink's weighted residual ``(cost J, -cost e, mu)`` (the same values)."""
         if self.target_q is None:
             raise mink.TargetNotSet(self.__class__.__name__)
-        weighted = self.cost * (-self.gain * (configuration.data.qpos - self.target_q))
-        mu = self.lm_damping * float(weighted @ weighted) if self.lm_damping else 0.0
+        weighted, mu = weighted_error(self, configuration.data.qpos - self.target_q)
         return self._weighted_jac, weighted, mu
