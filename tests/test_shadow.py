@@ -256,12 +256,42 @@ def test_the_lift_retargets_with_the_object_only_when_asked(monkeypatch, with_ob
 
     monkeypatch.setattr(retarget, "to_shadow", spy)
     env = gym.make("SemGrasp/ShadowLift-v2", fit_with_object=with_object)
-    env.unwrapped.placement(0)
+    grasps = env.unwrapped.grasps
+    same = [i for i, g in enumerate(grasps) if g.object == grasps[0].object][:2]
+    assert len(same) == 2
+    for i in same:
+        env.unwrapped.placement(i)
+    asset = env.unwrapped._asset(grasps[0].object)
     env.close()
-    assert len(seen) == 1
+    assert len(seen) == 2
     if with_object:
-        ((name, hulls),) = seen[0].items()
-        assert name == env.unwrapped.grasps[0].object
-        assert hulls and all(np.asarray(h).shape[1] == 3 for h in hulls)
+        ((name, sdf),) = seen[0].items()
+        assert name == grasps[0].object
+        assert isinstance(sdf, retarget.HullSDF) and len(sdf.counts) == len(asset.hulls)
+        assert seen[1][name] is sdf  # built once per object, not once per grasp
     else:
-        assert seen[0] is None
+        assert seen == [None, None]
+
+
+def test_retarget_grasps_reuses_an_objects_signed_distance_only_for_that_object():
+    from semgrasp_env.envs.hands import retarget_grasps
+    from semgrasp_env.grasp_io import load_grasps
+    from semgrasp_env.objects import load_object
+    from semgrasp_env.paths import grasp_file
+
+    everything = list(load_grasps(grasp_file("heldout")))
+    name = everything[0].object
+    grasps = [g for g in everything if g.object == name][:2]
+    asset = load_object(name)
+    cache: dict = {}
+    first = retarget_grasps(grasps[:1], with_object=True, assets={name: asset}, sdf_cache=cache)
+    sdf = cache[name][1]
+    again = retarget_grasps(grasps, with_object=True, assets={name: asset}, sdf_cache=cache)
+    assert cache[name][1] is sdf
+    plain = retarget_grasps(grasps, with_object=True, assets={name: asset})
+    for a, b in zip(again, plain, strict=True):
+        np.testing.assert_array_equal(a.qpos, b.qpos)
+    np.testing.assert_array_equal(first[0].qpos, plain[0].qpos)
+    other = load_object(name)  # another asset under the same name: built anew
+    retarget_grasps(grasps[:1], with_object=True, assets={name: other}, sdf_cache=cache)
+    assert cache[name][0] is other and cache[name][1] is not sdf

@@ -9,9 +9,9 @@ the world axes, then three hinges.
 from __future__ import annotations
 
 import abc
-from collections.abc import Mapping
+from collections.abc import Mapping, MutableMapping
 from types import MappingProxyType
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -43,6 +43,7 @@ def retarget_grasps(
     config=None,
     assets: Mapping[str, ObjectAsset] | None = None,
     progress: bool = False,
+    sdf_cache: MutableMapping[str, tuple[ObjectAsset, Any]] | None = None,
 ):
     """Retarget grasps to the Shadow hand as the Shadow lift environment does.
 
@@ -58,6 +59,11 @@ def retarget_grasps(
         assets: Loaded objects by name (others are loaded with
             :func:`semgrasp_env.objects.load_object`).
         progress: Show a progress bar (tqdm) on stderr.
+        sdf_cache: Object name -> (asset, its hulls' :class:`retarget.HullSDF`), kept
+            between calls by a caller that retargets one grasp at a time (the Shadow lift
+            hand): building the signed distance of a 172-hull YCB mug takes about 30 ms,
+            three times its grasp's fit. An entry is used while its asset is the very
+            object retargeted against, rebuilt otherwise.
 
     Returns:
         One :class:`retarget.ShadowFit` per grasp, in order.
@@ -71,7 +77,13 @@ def retarget_grasps(
         for g in grasps:
             if g.object not in geometry:
                 asset = assets.get(g.object) or objects.load_object(g.object)
-                geometry[g.object] = [np.asarray(h.vertices) for h in asset.hulls]
+                hit = None if sdf_cache is None else sdf_cache.get(g.object)
+                if hit is None or hit[0] is not asset:
+                    hulls = [np.asarray(h.vertices) for h in asset.hulls]
+                    hit = (asset, retarget.as_signed_distance(hulls))
+                    if sdf_cache is not None:
+                        sdf_cache[g.object] = hit
+                geometry[g.object] = hit[1]
     return retarget.to_shadow(list(grasps), config=config, object=geometry, progress=progress)
 
 
@@ -210,7 +222,8 @@ class ShadowLiftHand(LiftHand):
 
     Each grasp is retargeted once (:func:`retarget_grasps`, the code path of
     ``semgrasp-env retarget``) and cached by the environment, unless precomputed ``fits``
-    (:func:`retarget.load_fits`) give the grasp's id. By default the fit uses the grasp's
+    (:func:`retarget.load_fits`) give the grasp's id; with the object, the hand builds each
+    object's signed distance once, not once per grasp (a YCB mug's placement 53 -> 21 ms). By default the fit uses the grasp's
     keypoints alone, as ``semgrasp-env retarget`` does without ``--object``. With
     ``fit_with_object=True`` (``--object``) the retargeter's contact stage puts the links
     standing for MANO's contacts on the object's hulls and keeps the others off: the
@@ -297,6 +310,7 @@ class ShadowLiftHand(LiftHand):
         self.condim = condim
         self.torsional_friction = torsional_friction
         self.fits = dict(fits or {})
+        self._sdfs: dict[str, tuple[ObjectAsset, Any]] = {}  # retarget_grasps(sdf_cache=)
         self._scale = np.concatenate(
             [np.full(3, wrist_scale_m), np.full(3, wrist_rot_scale),
              np.full(shadow_c.NU - 6, finger_scale)]
@@ -344,6 +358,7 @@ class ShadowLiftHand(LiftHand):
                 with_object=self.fit_with_object,
                 config=self.retarget_config,
                 assets={grasp.object: asset},
+                sdf_cache=self._sdfs,
             )
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, np.asarray(R, dtype=float).ravel())
