@@ -223,10 +223,11 @@ class ShadowLiftHand(LiftHand):
     Each grasp is retargeted once (:func:`retarget_grasps`, the code path of
     ``semgrasp-env retarget``) and cached by the environment, unless precomputed ``fits``
     (:func:`retarget.load_fits`) give the grasp's id; with the object, the hand builds each
-    object's signed distance once, not once per grasp (a YCB mug's placement 53 -> 21 ms). By default the fit uses the grasp's
-    keypoints alone, as ``semgrasp-env retarget`` does without ``--object``. With
-    ``fit_with_object=True`` (``--object``) the retargeter's contact stage puts the links
-    standing for MANO's contacts on the object's hulls and keeps the others off: the
+    object's signed distance once, not once per grasp (a YCB mug's placement 53 -> 21 ms).
+    By default the fit uses the grasp's keypoints alone, as ``semgrasp-env retarget`` does
+    without ``--object``. With ``fit_with_object=True`` (``--object``) the retargeter's
+    contact stage puts the links standing for MANO's contacts on the object's hulls and
+    keeps the others off: the
     scripted lift then holds fewer of D-Grasp's 376 DexYCB labels (63.0 % against 69.7 %;
     ``benchmarks/dexycb.py --contact-stage``): the labels' fingers reach into the object,
     and those targets are what squeezes it; on the surface only the close's press
