@@ -60,6 +60,56 @@ def test_spaces_model_and_registration(env):
     assert env.observation_space.contains(obs)
 
 
+@pytest.mark.parametrize("env_id", IDS)
+def test_impulse_reward_is_the_reference_links_normal_force_in_object_weights(env_id):
+    """reward_impulse against the force summed contact by contact: the normal force of
+    every hand-object contact on a link in contact at the reference, over the object's
+    weight times IMPULSE_CAP_WEIGHTS, capped at 1; 0 (and skipped) at weight 0."""
+    from semgrasp_env.envs.lift_env import IMPULSE_CAP_WEIGHTS
+
+    env = gym.make(env_id, grasps=str(GRASPS), impulse_weight=2.0)
+    lift = env.unwrapped
+    controller = ScriptedGrasp(env)
+    obs, _ = env.reset(seed=0)
+    # Only every other link of the reference's contacts counts, so that links touching
+    # the object outside the wanted set are there to be left out.
+    wanted = np.flatnonzero(lift._ref_contacts)
+    lift._ref_contacts[wanted[1::2]] = 0.0
+    lift._n_ref_contacts = float(lift._ref_contacts.sum())
+    seen, left_out = [], 0.0
+    for _ in range(lift.max_steps):
+        obs, _, terminated, truncated, info = env.step(controller(obs))
+        scene = lift._scene
+        m, d = scene.model, scene.data
+        total, force = 0.0, np.zeros(6)
+        for i in range(d.ncon):
+            g1, g2 = d.contact[i].geom
+            mujoco.mj_contactForce(m, d, i, force)
+            for hand, other in ((g1, g2), (g2, g1)):
+                link = scene.link_of_geom[hand]
+                if link < 0:
+                    continue
+                if scene.is_object_geom[other] and lift._ref_contacts[link]:
+                    total += force[0]
+                else:  # another link on the object, or a wanted one on something else
+                    left_out += force[0]
+        weight = m.body_mass[scene.object_body] * 9.81
+        want = 2.0 * min(total / (IMPULSE_CAP_WEIGHTS * weight), 1.0)
+        assert info["reward_impulse"] == pytest.approx(want, rel=1e-9, abs=1e-12)
+        seen.append(want)
+        if terminated or truncated:
+            break
+    env.close()
+    assert 0 < max(seen) <= 2.0 and min(seen) == 0.0  # pressing in the close, none before
+    assert left_out > 0  # the filter had something to leave out
+    env = gym.make(env_id, grasps=str(GRASPS))
+    obs, _ = env.reset(seed=0)
+    for _ in range(60):
+        obs, _, _, _, info = env.step(controller(obs))
+        assert info["reward_impulse"] == 0.0
+    env.close()
+
+
 def test_reward_is_the_sum_of_its_terms_and_info_is_complete(env):
     rng = np.random.default_rng(0)
     env.reset(seed=1)
@@ -74,6 +124,7 @@ def test_reward_is_the_sum_of_its_terms_and_info_is_complete(env):
             "reward_object_velocity",
             "reward_lift",
             "reward_slide",
+            "reward_impulse",
         }
         assert reward == pytest.approx(sum(terms.values()))
         assert isinstance(info["is_success"], bool)

@@ -59,12 +59,23 @@ from semgrasp_env.mano.kinematics import palm_normal
 from semgrasp_env.paths import asset_path
 from semgrasp_env.shadow.frames import euler_xyz_to_matrix, wrist_qpos
 
-__all__ = ["CLEARANCE_M", "CONTACT_DISTANCE_M", "LiftEnv", "Placement", "ReleaseState"]
+__all__ = [
+    "CLEARANCE_M",
+    "CONTACT_DISTANCE_M",
+    "IMPULSE_CAP_WEIGHTS",
+    "LiftEnv",
+    "Placement",
+    "ReleaseState",
+]
 
 #: Gap between the table top and the lowest point of object and hand-at-reference (m).
 CLEARANCE_M = 0.001
 #: A hand link within this distance of the object at the reference is a reference contact.
 CONTACT_DISTANCE_M = 0.003
+#: :meth:`LiftEnv.reward_impulse` is full once the reference's contact links press with this
+#: many times the object's weight (D-Grasp caps its impulse reward likewise). The scripted
+#: Shadow controller presses a median 12 weights in the lifts it holds (bundled train set).
+IMPULSE_CAP_WEIGHTS = 20.0
 
 
 class Placement(NamedTuple):
@@ -162,6 +173,8 @@ class LiftEnv(gym.Env, EzPickle):
         lift_weight: Weight of :meth:`reward_lift`.
         slide_weight: Weight of :meth:`reward_slide`.
         success_weight: Weight of :meth:`reward_success`.
+        impulse_weight: Weight of :meth:`reward_impulse` (D-Grasp's impulse reward; 0,
+            the default, leaves it out and skips its contact-force pass).
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -188,6 +201,7 @@ class LiftEnv(gym.Env, EzPickle):
         lift_weight: float = 2.0,
         slide_weight: float = 2.0,
         success_weight: float = 50.0,
+        impulse_weight: float = 0.0,
     ) -> None:
         check_kwargs(locals())  # every argument's type and range (validation.py)
         EzPickle.__init__(
@@ -211,6 +225,7 @@ class LiftEnv(gym.Env, EzPickle):
             lift_weight=lift_weight,
             slide_weight=slide_weight,
             success_weight=success_weight,
+            impulse_weight=impulse_weight,
         )
         self.grasps = _resolve_grasps(grasps)
         self.protocol = Protocol(name=protocol, lift_height=lift_height)
@@ -231,6 +246,7 @@ class LiftEnv(gym.Env, EzPickle):
             "lift": lift_weight,
             "slide": slide_weight,
             "success": success_weight,
+            "impulse": impulse_weight,
         }
         install_warning_handler()
         self.hand = self._make_hand()
@@ -684,6 +700,7 @@ class LiftEnv(gym.Env, EzPickle):
             "reward_lift": self.reward_lift(released),
             "reward_slide": self.reward_slide(released),
             "reward_success": self.reward_success(terminated),
+            "reward_impulse": self.reward_impulse(),
         }
 
     def reward_keypoints(self, mean_distance: float) -> float:
@@ -719,6 +736,34 @@ class LiftEnv(gym.Env, EzPickle):
         if not released:
             return 0.0
         return -self._weights["slide"] * float(self._max_slide / self.slide_threshold)
+
+    def reward_impulse(self) -> float:
+        """D-Grasp's impulse reward: the normal force the reference's contact links press
+        on the object with, in units of the object's weight, capped at
+        :data:`IMPULSE_CAP_WEIGHTS` and scaled to [0, 1].
+
+        Only the links in contact at the reference count (those the grasp says touch),
+        so it rewards pressing with the given grasp, not closing other fingers onto the
+        object.
+        """
+        weight = self._weights["impulse"]
+        if weight == 0.0 or self._n_ref_contacts == 0:
+            return 0.0
+        scene = self._scene
+        m, d = scene.model, scene.data
+        geoms = d.contact.geom[: d.ncon]
+        on_object = scene.is_object_geom[geoms]
+        # The hand's geom of each hand-object contact, and its link (-1: not a link).
+        link = scene.link_of_geom[np.where(on_object[:, 1], geoms[:, 0], geoms[:, 1])]
+        wanted = (on_object[:, 0] != on_object[:, 1]) & (link >= 0)
+        wanted[wanted] = self._ref_contacts[link[wanted]] > 0
+        force = np.zeros(6)
+        total = 0.0
+        for i in np.flatnonzero(wanted):
+            mujoco.mj_contactForce(m, d, int(i), force)
+            total += force[0]
+        object_weight = float(m.body_mass[scene.object_body]) * -float(m.opt.gravity[2])
+        return weight * min(total / (IMPULSE_CAP_WEIGHTS * object_weight), 1.0)
 
     def reward_success(self, terminated: bool) -> float:
         """Bonus on the last step of a successful lift."""

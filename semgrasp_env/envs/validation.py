@@ -150,6 +150,7 @@ _CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "lift_weight": _WEIGHT,
     "slide_weight": _WEIGHT,
     "success_weight": _WEIGHT,
+    "impulse_weight": _WEIGHT,
     # MANOLift-v1
     "hand_config": (
         lambda v: v is None or isinstance(v, ManoHandConfig),
