@@ -1,5 +1,5 @@
 """Test-wide setup: caches and user data in a temporary folder, MuJoCo logs out of the repo,
-and the ``needs_gl`` marker for tests that render.
+Ctrl-C as under a terminal, and the ``needs_gl`` marker for tests that render.
 
 Rendering: the tests use the OpenGL backend the package itself picks
 (``semgrasp_env._headless``: ``MUJOCO_GL`` if set, else ``osmesa`` where Debian's
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -39,6 +40,13 @@ assert frame.std() > 0, 'the frame is blank'
 
 
 def pytest_configure(config):
+    # A job that a non-interactive shell starts in the background (`make test &`, a CI
+    # script's `( ... & )`) starts with SIGINT ignored, and every process it starts inherits
+    # that: the command-line runs of the Ctrl-C tests would ignore the SIGINT they are sent
+    # and finish (exit 0, not 130). Python's own handler here resets to the default in the
+    # processes the tests start, as under a terminal.
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     config.addinivalue_line(
         "markers",
         "needs_gl: renders offscreen with OpenGL; skipped with the reason where no backend works",
