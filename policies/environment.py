@@ -105,6 +105,7 @@ def make_env(
     env_kwargs: Mapping[str, Any] | None = None,
     cycle: bool = False,
     residual: bool = False,
+    residual_kwargs: Mapping[str, Any] | None = None,
     monitor_file: str | None = None,
 ) -> gym.Env:
     """Build one lift env for ``hand`` on ``grasps``.
@@ -118,6 +119,7 @@ def make_env(
         cycle: Wrap in :class:`GraspCycle` (evaluation) instead of random grasps per reset.
         residual: Wrap in :class:`semgrasp_env.controllers.ScriptedResidual` (actions are
             residuals on the scripted baseline).
+        residual_kwargs: Keyword arguments of that wrapper (e.g. ``action="digits"``).
         monitor_file: Where SB3's Monitor writes its CSV (None: kept in memory only).
 
     Returns:
@@ -142,7 +144,7 @@ def make_env(
     if residual:
         from semgrasp_env.controllers import ScriptedResidual
 
-        env = ScriptedResidual(env)
+        env = ScriptedResidual(env, **dict(residual_kwargs or {}))
     return Monitor(env, filename=monitor_file, info_keywords=("is_success",))
 
 
@@ -157,6 +159,7 @@ def make_vec_env(
     env_kwargs: Mapping[str, Any] | None = None,
     cycle: bool = False,
     residual: bool = False,
+    residual_kwargs: Mapping[str, Any] | None = None,
     monitor_dir: str | os.PathLike | None = None,
 ):
     """Build ``n_envs`` lift envs in a DummyVecEnv or SubprocVecEnv, seeded ``seed + i``.
@@ -182,6 +185,7 @@ def make_vec_env(
             dict(env_kwargs or {}),
             cycle,
             residual,
+            dict(residual_kwargs or {}),
             None if monitor_dir is None else str(Path(monitor_dir) / f"env{i}"),
         )
         for i in range(n_envs)
@@ -194,11 +198,13 @@ def make_vec_env(
 class _Factory:
     """Picklable env constructor (SubprocVecEnv sends it to its worker processes)."""
 
-    def __init__(self, hand, grasps, fits, env_kwargs, cycle, residual, monitor_file) -> None:
+    def __init__(
+        self, hand, grasps, fits, env_kwargs, cycle, residual, residual_kwargs, monitor_file
+    ) -> None:
         self.args = (hand, grasps)
         self.kwargs = dict(
             fits=fits, env_kwargs=env_kwargs, cycle=cycle, residual=residual,
-            monitor_file=monitor_file,
+            residual_kwargs=residual_kwargs, monitor_file=monitor_file,
         )  # fmt: skip
 
     def __call__(self) -> gym.Env:

@@ -16,11 +16,14 @@ The file maps a Gymnasium id to its hyperparameters, exactly as rl-baselines3-zo
 Keys taken out before PPO is built (as rl-zoo3 does): ``n_timesteps``, ``n_envs``,
 ``normalize``, ``env_kwargs``, ``env_wrapper``. The only ``env_wrapper`` accepted is
 ``semgrasp_env.controllers.ScriptedResidual`` (the policy learns residuals on the scripted
-baseline; rl-zoo3 imports the same class). rl-zoo3's other wrapper and callback keys
-(``vec_env_wrapper``, ``frame_stack``, ``callback``, ``monitor_kwargs``) are refused: this
-package builds its own wrappers and callbacks. ``policy_kwargs`` and a string
-``normalize`` are Python expressions in rl-zoo3; here they are parsed by a small safe
-evaluator that accepts literals, ``dict(...)`` and ``nn.<Name>`` (torch.nn) only.
+baseline; rl-zoo3 imports the same class), by name or in rl-zoo3's form with keyword
+arguments, e.g. ``{semgrasp_env.controllers.ScriptedResidual: {action: digits}}`` for
+its low-dimensional action (:class:`~semgrasp_env.controllers.DigitAction`). rl-zoo3's
+other wrapper and callback keys (``vec_env_wrapper``, ``frame_stack``, ``callback``,
+``monitor_kwargs``) are refused: this package builds its own wrappers and callbacks.
+``policy_kwargs`` and a string ``normalize`` are Python expressions in rl-zoo3; here they
+are parsed by a small safe evaluator that accepts literals, ``dict(...)`` and
+``nn.<Name>`` (torch.nn) only.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ __all__ = [
     "LinearSchedule",
     "parse_value",
     "read_hyperparams",
+    "wrapper_spec",
 ]
 
 #: The hyperparameter file shipped with the package.
@@ -52,6 +56,8 @@ _REFUSED = ("vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs")
 #: The one env wrapper the hyperparameter files may name.
 RESIDUAL_WRAPPER = "semgrasp_env.controllers.ScriptedResidual"
 _SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
+#: The keyword arguments of the residual wrapper a file may set.
+_WRAPPER_KEYS = ("squeeze", "action", "squeeze_range")
 _VECNORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon")
 # Set by the training code itself, never by the file.
 _RESERVED = ("env", "seed", "tensorboard_log", "verbose", "device", "_init_setup_model")
@@ -86,6 +92,7 @@ class Hyperparams:
         env_kwargs: Extra keyword arguments of the environment (JSON-like values).
         residual: Whether actions are residuals on the scripted baseline
             (``env_wrapper: semgrasp_env.controllers.ScriptedResidual``).
+        residual_kwargs: Keyword arguments of that wrapper (e.g. ``action: digits``).
         ppo_kwargs: Keyword arguments of ``stable_baselines3.PPO`` (schedules and
             ``policy_kwargs`` already turned into objects).
         raw: The entry as read (after overrides), for saving as ``config.yml``.
@@ -100,6 +107,7 @@ class Hyperparams:
     ppo_kwargs: Mapping[str, Any]
     raw: Mapping[str, Any]
     residual: bool = False
+    residual_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
 
 def read_hyperparams(
@@ -183,12 +191,13 @@ def _validate(entry: dict[str, Any], env_id: str, where: str) -> Hyperparams:
     if normalize and "gamma" in params:  # rl-zoo3: the discount of PPO
         normalize_kwargs["gamma"] = params["gamma"]
 
-    wrapper = params.pop("env_wrapper", None)
+    wrapper, wrapper_kwargs = wrapper_spec(params.pop("env_wrapper", None), where)
     if wrapper not in (None, RESIDUAL_WRAPPER):
         raise ConfigError(
             f"{where}: env_wrapper {wrapper!r} is not supported; the only one is "
             f"{RESIDUAL_WRAPPER!r} (or leave it out)"
         )
+    _check_wrapper_kwargs(wrapper_kwargs, where)
     env_kwargs = params.pop("env_kwargs", {}) or {}
     if not isinstance(env_kwargs, dict):
         raise ConfigError(f"{where}: env_kwargs must be a mapping, got {env_kwargs!r}")
@@ -230,7 +239,53 @@ def _validate(entry: dict[str, Any], env_id: str, where: str) -> Hyperparams:
         ppo_kwargs=params,
         raw=raw,
         residual=wrapper is not None,
+        residual_kwargs=wrapper_kwargs,
     )
+
+
+def wrapper_spec(value: Any, where: str = "hyperparameters") -> tuple[str | None, dict]:
+    """An rl-zoo3 ``env_wrapper`` value as ``(class path or None, keyword arguments)``.
+
+    rl-zoo3 accepts a class path, ``{path: {kwargs}}``, or a list of those; here the list
+    may hold one wrapper only.
+
+    Raises:
+        ConfigError: Another form, or more than one wrapper.
+    """
+    if isinstance(value, list):
+        if len(value) > 1:
+            raise ConfigError(f"{where}: env_wrapper lists {len(value)} wrappers; give one")
+        value = value[0] if value else None
+    if value is None or isinstance(value, str):
+        return value, {}
+    if isinstance(value, dict) and len(value) == 1:
+        ((name, kwargs),) = value.items()
+        kwargs = {} if kwargs is None else kwargs
+        if isinstance(name, str) and isinstance(kwargs, dict):
+            return name, dict(kwargs)
+    raise ConfigError(
+        f"{where}: env_wrapper {value!r}: use a class path or {{path: {{keyword: value}}}}"
+    )
+
+
+def _check_wrapper_kwargs(kwargs: dict, where: str) -> None:
+    from semgrasp_env.controllers import ACTIONS
+
+    unknown = sorted(set(kwargs) - set(_WRAPPER_KEYS))
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown env_wrapper option(s) {unknown}; use {list(_WRAPPER_KEYS)}"
+        )
+    if kwargs.get("action", "joints") not in ACTIONS:
+        raise ConfigError(
+            f"{where}: env_wrapper action {kwargs['action']!r}: use one of {list(ACTIONS)}"
+        )
+    for key in ("squeeze", "squeeze_range"):
+        value = kwargs.get(key, 1.0)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
+            raise ConfigError(f"{where}: env_wrapper {key} must be a number >= 0, got {value!r}")
+    if kwargs.get("squeeze_range", 1.0) == 0:
+        raise ConfigError(f"{where}: env_wrapper squeeze_range must be positive")
 
 
 def _positive_int(value: Any, key: str, where: str) -> int:

@@ -28,8 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 from semgrasp_env.policies import layout
 from semgrasp_env.policies.environment import HAND_ENV_IDS
-from semgrasp_env.policies.errors import PolicyFileError
-from semgrasp_env.policies.hyperparams import RESIDUAL_WRAPPER
+from semgrasp_env.policies.errors import ConfigError, PolicyFileError
+from semgrasp_env.policies.hyperparams import RESIDUAL_WRAPPER, wrapper_spec
 
 __all__ = ["SHIPPED", "LoadedPolicy", "load", "shipped_dir"]
 
@@ -74,12 +74,33 @@ class LoadedPolicy:
         self._obs_size = int(model.observation_space.shape[0])
         # Trained as residuals on the scripted baseline: add the baseline back, with the
         # squeeze it was trained with (v0 envs had no press and ScriptedGrasp squeezed 0.3).
+        # A policy with the digit action (DigitAction) outputs 6 + 5 numbers; predict
+        # expands them to the env's residual before adding the baseline.
         self._scripted = None
+        self._digits = None
         if metadata.get("env_wrapper") == RESIDUAL_WRAPPER:
-            from semgrasp_env.controllers import ScriptedGrasp
+            from semgrasp_env.controllers import DigitAction, ScriptedGrasp
+            from semgrasp_env.envs.hands import lift_hand
 
-            squeeze = metadata.get("scripted_squeeze", 0.3 if self.trained_on_v0 else 0.0)
+            if self.hand is None:
+                raise PolicyFileError(
+                    f'{model_path}: a residual policy needs its hand; add "hand" '
+                    '("mano" or "shadow") to its policy.json'
+                )
+            wrapper_kwargs = dict(metadata.get("env_wrapper_kwargs") or {})
+            default = 0.3 if self.trained_on_v0 else 0.0
+            squeeze = metadata.get("scripted_squeeze", wrapper_kwargs.get("squeeze", default))
             self._scripted = ScriptedGrasp.for_hand(self.hand, squeeze=float(squeeze))
+            if wrapper_kwargs.get("action", "joints") == "digits":
+                self._digits = DigitAction(
+                    lift_hand(self.hand), float(wrapper_kwargs.get("squeeze_range", 1.0))
+                )
+                if tuple(model.action_space.shape) != self._digits.shape:
+                    raise PolicyFileError(
+                        f"{model_path}: trained with the digit action (6 + 5 numbers), but "
+                        f"the model's action has shape {model.action_space.shape}; its "
+                        "policy.json or config.yml belongs to another run"
+                    )
 
     @property
     def trained_on_v0(self) -> bool:
@@ -135,6 +156,8 @@ class LoadedPolicy:
         action, _ = self.model.predict(
             self.normalize(obs), state=None, episode_start=None, deterministic=deterministic
         )
+        if self._digits is not None:
+            action = self._digits(obs, action)
         if self._scripted is not None:
             action = np.clip(self._scripted(obs) + action, -1.0, 1.0).astype(np.float32)
         return action, state
@@ -147,6 +170,8 @@ class LoadedPolicy:
         """Raise :class:`PolicyFileError` unless ``env``'s spaces are the policy's."""
         obs, act = env.observation_space.shape, env.action_space.shape
         want_obs, want_act = self.model.observation_space.shape, self.model.action_space.shape
+        if self._digits is not None:  # the digit action stands for the env's whole one
+            want_act = (self._digits.nu,)
         if obs != want_obs or act != want_act:
             env_name = getattr(getattr(env, "spec", None), "id", type(env).__name__)
             raise PolicyFileError(
@@ -208,7 +233,8 @@ def load(name_or_path: str | os.PathLike) -> LoadedPolicy:
     if recorded is not None and str(recorded).rsplit("-v", 1)[0] not in known:
         raise PolicyFileError(f"{path}: unknown env id {recorded!r} in policy.json")
     if "env_wrapper" not in metadata:  # rl-zoo3 writes its hyperparameters in ENV/config.yml
-        metadata = {**metadata, "env_wrapper": _zoo_env_wrapper(files.zoo_config)}
+        wrapper, wrapper_kwargs = _zoo_env_wrapper(files.zoo_config)
+        metadata = {**metadata, "env_wrapper": wrapper, "env_wrapper_kwargs": wrapper_kwargs}
     if "hand" not in metadata:  # e.g. a model trained by rl-zoo3: tell by the action size
         hand = _hand_by_action_size(int(model.action_space.shape[0]))
         if hand is not None:
@@ -252,12 +278,13 @@ def _metadata(files: layout.PolicyFiles) -> dict[str, Any]:
         raise PolicyFileError(f"{candidate} is not valid JSON: {exc}") from exc
 
 
-def _zoo_env_wrapper(config: Path) -> str | None:
-    """The ``env_wrapper`` of an rl-zoo3 run (its ``config.yml``: an OrderedDict of pairs)."""
+def _zoo_env_wrapper(config: Path) -> tuple[str | None, dict]:
+    """The ``env_wrapper`` of an rl-zoo3 run (its ``config.yml``: an OrderedDict of pairs),
+    as ``(class path or None, keyword arguments)``."""
     import yaml
 
     if not config.is_file():
-        return None
+        return None, {}
 
     class Loader(yaml.SafeLoader):
         pass
@@ -271,7 +298,10 @@ def _zoo_env_wrapper(config: Path) -> str | None:
     except yaml.YAMLError as exc:
         raise PolicyFileError(f"cannot read rl-zoo3's {config}: {exc}") from exc
     wrapper = table.get("env_wrapper") if isinstance(table, dict) else None
-    return wrapper if isinstance(wrapper, str) else None
+    try:
+        return wrapper_spec(wrapper, str(config))
+    except ConfigError as exc:
+        raise PolicyFileError(f"rl-zoo3's {config}: {exc}") from exc
 
 
 def _read_stats(path: Path):

@@ -179,11 +179,13 @@ def train(
         fits=fits,
         env_kwargs=train_kwargs,
         residual=hp.residual,
+        residual_kwargs=hp.residual_kwargs,
         monitor_dir=out / layout.MONITOR_DIR,
     )
     eval_venv = make_vec_env(
         hand, eval_set, n_envs=1, seed=seed + 10_000, fits=eval_fits,
         env_kwargs=hp.env_kwargs, cycle=True, residual=hp.residual,
+        residual_kwargs=hp.residual_kwargs,
     )  # fmt: skip
     resumed_steps = None
     try:
@@ -425,7 +427,8 @@ def _metadata(
         "action_size": int(venv.action_space.shape[0]),
         "env_kwargs": dict(hp.env_kwargs),
         "env_wrapper": RESIDUAL_WRAPPER if hp.residual else None,
-        "scripted_squeeze": 0.0,
+        "env_wrapper_kwargs": dict(hp.residual_kwargs),
+        "scripted_squeeze": float(hp.residual_kwargs.get("squeeze", 0.0)),
         "normalize": hp.normalize,
         "grasps": _file_info(grasps, train_set),
         "eval_grasps": {**_file_info(eval_path, eval_set), "is_training_set": eval_is_train},

@@ -22,7 +22,11 @@ from numpy.typing import NDArray
 from semgrasp_env.envs.observation import observation_layout
 from semgrasp_env.errors import SemGraspError
 
-__all__ = ["ScriptedGrasp", "ScriptedResidual"]
+__all__ = ["ACTIONS", "DigitAction", "ScriptedGrasp", "ScriptedResidual"]
+
+#: The action spaces :class:`ScriptedResidual` offers: the env's own (a residual per
+#: actuator) or :class:`DigitAction`'s (the wrist's six and one squeeze per digit).
+ACTIONS = ("joints", "digits")
 
 
 class ScriptedGrasp:
@@ -94,9 +98,67 @@ class ScriptedGrasp:
         return self(observation), state
 
 
+class DigitAction:
+    """A low-dimensional residual: the wrist's six and one squeeze per digit.
+
+    An action ``a`` of shape (6 + number of digits,) stands for the full residual (nu,)
+    whose wrist part is ``a[:6]`` (the env's wrist residuals: 2 cm / 0.1 rad a unit for
+    both hands) and whose finger part moves each digit's joint targets past the reference,
+    away from the open hand, by ``squeeze_range * a[6 + k]`` times the distance between
+    the two (:class:`ScriptedGrasp`'s squeeze, one per digit; negative values open the
+    digit). As in :class:`ScriptedGrasp`, the fingers take no squeeze while the env
+    approaches. The digits are the hand's ``digits`` (thumb, index, middle, ring, pinky):
+    11 numbers instead of MANO's 51 and the Shadow hand's 24.
+
+    Args:
+        hand: The env's :class:`~semgrasp_env.envs.hands.LiftHand`.
+        squeeze_range: The squeeze of a unit digit action.
+
+    Raises:
+        SemGraspError: ``squeeze_range`` is not positive, or the hand has no digits.
+    """
+
+    def __init__(self, hand, squeeze_range: float = 1.0) -> None:
+        if not squeeze_range > 0:
+            raise SemGraspError(f"squeeze_range must be positive, got {squeeze_range!r}")
+        if not hand.digits:
+            raise SemGraspError(f"the {hand.name} hand has no digits for a digit action")
+        n_finger = hand.nq - 6
+        L = observation_layout(n_finger, len(hand.keypoint_sites), len(hand.link_bodies))
+        self._q, self._err, self._phase = L["finger_qpos"], L["finger_error"], L["phase"]
+        self._open = hand.open_qpos(np.zeros(hand.nq))[6:]
+        self._masks = np.zeros((len(hand.digits), hand.nq))
+        for k, (_, joints) in enumerate(hand.digits.values()):
+            self._masks[k, list(joints)] = 1.0
+        self._to_ctrl = hand.ctrl
+        self._scale = hand.action_scale()
+        self._zero = hand.ctrl(np.zeros(hand.nq))
+        self.squeeze_range = float(squeeze_range)
+        self.shape = (6 + len(hand.digits),)
+        self.nu = len(self._scale)
+
+    def __call__(self, obs: NDArray, action: NDArray) -> NDArray[np.float64]:
+        """The full residual (nu,) of ``action`` at ``obs``, or (n, nu) for batches of both.
+
+        Not clipped: the caller adds it to the scripted action and clips the sum.
+        """
+        obs, action = np.asarray(obs, dtype=float), np.asarray(action, dtype=float)
+        o = obs.reshape(-1, obs.shape[-1])
+        a = action.reshape(-1, self.shape[0])
+        full = np.zeros((len(o), self.nu))
+        full[:, :6] = a[:, :6]
+        for i in range(len(o)):
+            if np.argmax(o[i, self._phase]) == 0:  # approach: wrist only
+                continue
+            away = np.concatenate([np.zeros(6), o[i, self._q] + o[i, self._err] - self._open])
+            dq = (self.squeeze_range * a[i, 6:]) @ (self._masks * away)
+            full[i, 6:] = ((self._to_ctrl(dq) - self._zero) / self._scale)[6:]
+        return full.reshape(*obs.shape[:-1], self.nu)
+
+
 class ScriptedResidual(gym.Wrapper):
     """Actions become residuals on :class:`ScriptedGrasp`: the env receives
-    ``clip(scripted(obs) + action, -1, 1)``.
+    ``clip(scripted(obs) + residual, -1, 1)``.
 
     A policy trained in this wrapper starts from the scripted baseline (zero action = the
     baseline) and learns corrections on top of it; :func:`policies.load` adds the scripted
@@ -105,19 +167,43 @@ class ScriptedResidual(gym.Wrapper):
     Args:
         env: A lift environment.
         squeeze: The :class:`ScriptedGrasp` squeeze.
+        action: "joints": the residual is the action (the env's action space); "digits":
+            the action is a :class:`DigitAction` (the wrist's six and a squeeze per digit).
+        squeeze_range: The squeeze of a unit digit action (``action="digits"`` only).
+
+    Raises:
+        SemGraspError: An unknown ``action``, or a hand without digits.
     """
 
-    def __init__(self, env: gym.Env, squeeze: float = 0.0) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        squeeze: float = 0.0,
+        action: str = "joints",
+        squeeze_range: float = 1.0,
+    ) -> None:
         super().__init__(env)
+        if action not in ACTIONS:
+            raise SemGraspError(f"action must be one of {ACTIONS}, got {action!r}")
         self.controller = ScriptedGrasp(env, squeeze=squeeze)
+        self.digit_action = None
+        if action == "digits":
+            self.digit_action = DigitAction(_lift_env(env).hand, squeeze_range)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, self.digit_action.shape, np.float32)
         self._obs = None
+
+    def residual(self, obs: NDArray, action: NDArray) -> NDArray:
+        """The env-space residual of ``action`` (the action itself for ``"joints"``)."""
+        if self.digit_action is None:
+            return np.asarray(action)
+        return self.digit_action(obs, action)
 
     def reset(self, **kwargs):
         self._obs, info = self.env.reset(**kwargs)
         return self._obs, info
 
     def step(self, action):
-        full = np.clip(self.controller(self._obs) + np.asarray(action), -1.0, 1.0)
+        full = np.clip(self.controller(self._obs) + self.residual(self._obs, action), -1.0, 1.0)
         self._obs, reward, terminated, truncated, info = self.env.step(full)
         return self._obs, reward, terminated, truncated, info
 

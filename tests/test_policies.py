@@ -16,6 +16,7 @@ from semgrasp_env.cli import main
 from semgrasp_env.controllers import ScriptedGrasp
 
 GRASPS = REPO / "tests" / "data" / "can_power.json"
+RESIDUAL = "semgrasp_env.controllers.ScriptedResidual"
 TINY = [
     "n_envs=2",
     "n_steps=128",
@@ -403,6 +404,11 @@ def test_hyperparams_parsing_like_rl_zoo(tmp_path):
         ({"n_timesteps": 10, "normalize": "dict(norm_x=1)"}, "unknown VecNormalize"),
         ({"n_timesteps": -5}, "positive"),
         ({"n_timesteps": 10, "env_kwargs": {"grasps": "a.npz"}}, "pass --grasps"),
+        ({"n_timesteps": 10, "env_wrapper": {RESIDUAL: {"action": "hands"}}}, "action 'hands'"),
+        ({"n_timesteps": 10, "env_wrapper": {RESIDUAL: {"actoin": "digits"}}}, "unknown env_"),
+        ({"n_timesteps": 10, "env_wrapper": {RESIDUAL: {"squeeze_range": 0}}}, "positive"),
+        ({"n_timesteps": 10, "env_wrapper": [RESIDUAL, RESIDUAL]}, "lists 2 wrappers"),
+        ({"n_timesteps": 10, "env_wrapper": {RESIDUAL: 3}}, "use a class path"),
     ],
 )
 def test_hyperparams_errors(tmp_path, entry, match):
@@ -436,10 +442,69 @@ def test_loads_a_model_in_rl_zoo_layout_without_metadata(run_dir, tmp_path):
     )
     policy = policies.load(zoo / "SemGrasp-MANOLift-v1.zip")
     assert policy.hand == "mano" and policy.env_id == "SemGrasp/MANOLift-v1"
+    assert policy.metadata["env_wrapper_kwargs"] == {}
+    # rl-zoo3's form with keywords is read too; this 51-D model does not fit the digit action.
+    (zoo / "SemGrasp-MANOLift-v1" / "config.yml").write_text(
+        "!!python/object/apply:collections.OrderedDict\n- - - env_wrapper\n"
+        "    - semgrasp_env.controllers.ScriptedResidual:\n        action: digits\n"
+    )
+    with pytest.raises(PolicyFileError, match="trained with the digit action"):
+        policies.load(zoo / "SemGrasp-MANOLift-v1.zip")
     assert policy.vecnormalize_path == zoo / "SemGrasp-MANOLift-v1" / layout.VECNORMALIZE
     reference = policies.load(run_dir)
     obs = np.linspace(-1, 1, reference.model.observation_space.shape[0])
     np.testing.assert_array_equal(policy(obs), reference(obs))
+
+
+def test_wrapper_keywords_in_rl_zoo_forms(tmp_path):
+    """env_wrapper as a path, {path: kwargs} or a list of one: the same wrapper."""
+    f = tmp_path / "ppo.yml"
+    for value, kwargs in [
+        (RESIDUAL, {}),
+        ({RESIDUAL: {"action": "digits"}}, {"action": "digits"}),
+        ([{RESIDUAL: {"action": "digits", "squeeze_range": 0.5}}],
+         {"action": "digits", "squeeze_range": 0.5}),
+        ([RESIDUAL], {}),
+    ]:  # fmt: skip
+        f.write_text(
+            yaml.safe_dump({"SemGrasp/MANOLift-v1": {"n_timesteps": 10, "env_wrapper": value}})
+        )
+        hp = policies.read_hyperparams(f, "SemGrasp/MANOLift-v1")
+        assert hp.residual and dict(hp.residual_kwargs) == kwargs
+
+
+def test_a_digit_action_policy_trains_loads_and_acts_in_the_plain_env(tmp_path):
+    """Trained with ScriptedResidual(action="digits"): an 11-D model; loaded, it acts in
+    the env's own action space, as clip(scripted + DigitAction(model action), -1, 1)."""
+    from semgrasp_env.controllers import DigitAction
+    from semgrasp_env.envs.hands import lift_hand
+
+    config = tmp_path / "ppo.yml"
+    config.write_text(yaml.safe_dump({"SemGrasp/ShadowLift-v2": {
+        "n_timesteps": 256, "normalize": True, "policy": "MlpPolicy",
+        "env_wrapper": {RESIDUAL: {"action": "digits", "squeeze_range": 0.5}},
+    }}))  # fmt: skip
+    out = tmp_path / "digits"
+    policies.train(
+        "shadow", GRASPS, out, config=config, timesteps=256, overrides=TINY_OVERRIDES,
+        eval_freq=256, checkpoint_freq=0, progress_bar=False,
+    )  # fmt: skip
+    meta = json.loads((out / layout.METADATA).read_text())
+    assert meta["action_size"] == 11
+    assert meta["env_wrapper_kwargs"] == {"action": "digits", "squeeze_range": 0.5}
+    policy = policies.load(out)
+    env = policies.make_env("shadow", GRASPS)
+    policy.check_env(env)  # the env's 24-D action, not the model's 11
+    obs, _ = env.reset(seed=0)
+    for _ in range(40):  # into the close, where the digit squeezes act
+        obs, *_ = env.step(policy(obs))
+    env.close()
+    raw, _ = policy.model.predict(policy.normalize(obs), deterministic=True)
+    digits = DigitAction(lift_hand("shadow"), squeeze_range=0.5)
+    expected = np.clip(ScriptedGrasp.for_hand("shadow")(obs) + digits(obs, raw), -1, 1)
+    np.testing.assert_allclose(policy(obs), expected, atol=1e-6)
+    assert policy(obs).shape == (24,)
+    assert policies.evaluate(policy, GRASPS).n == 1
 
 
 def test_randomised_training_keeps_the_evaluations_plain(tmp_path, monkeypatch):
