@@ -14,7 +14,10 @@ variant). Per hand, one deterministic episode per test reference, under the nomi
 - each policy run given (e.g. three training seeds), loaded from its ``best/`` checkpoint
   when it has one (chosen on its evaluation set, which must not be the test split);
 - broken copies of the test references (wrist 3 and 5 cm back along the palm normal,
-  fingers opened half way): each policy's rate next to the scripted controller's.
+  fingers opened half way): each policy's rate next to the scripted controller's;
+- for a run trained as residuals on a squeezing scripted controller (``env_wrapper``
+  ``{ScriptedResidual: {squeeze: S}}``), that controller too, on the test references and
+  the broken copies: what PPO adds to its own base.
 
 Figures: success with Wilson 95 % intervals, per part of the test split (procedural
 objects, DexYCB objects, the bundled held-out set) and overall; each policy's margin over
@@ -135,6 +138,12 @@ def run_source(run: str) -> str:
     return str(best) if best.is_file() else run
 
 
+def base_squeeze(run: str) -> float:
+    """The squeeze of the scripted controller a run's residuals are added to (0: none)."""
+    meta = json.loads((Path(run) / "policy.json").read_text())
+    return float(meta.get("scripted_squeeze") or 0.0)
+
+
 def plot_curves(runs: dict[str, list[str]], png: Path) -> None:
     """Validation success against training steps of each run (its eval/evaluations.npz)."""
     import matplotlib
@@ -212,11 +221,17 @@ def main() -> int:
                 jobs.append((f"variant {s} {o:+.2f} test", hand, "scripted", moved(test, o), s))
                 jobs.append((f"variant {s} {o:+.2f} val", hand, "scripted", moved(val, o), s))
         jobs += [(f"ppo {run}", hand, run_source(run), test, 0.0) for run in runs]
+        base_of = {run: base_squeeze(run) for run in runs}
+        bases = sorted({s for s in base_of.values() if s != 0.0})
+        jobs += [(f"scripted {s}", hand, "scripted", test, s) for s in bases]
         if not args.no_broken:
             for name, kw in BROKEN.items():
                 copies = perturb(test, seed=0, **kw)
                 part.update({c.id: part_of(c) for c in copies})
                 jobs.append((f"broken {name} scripted", hand, "scripted", copies, 0.0))
+                jobs += [
+                    (f"broken {name} scripted {s}", hand, "scripted", copies, s) for s in bases
+                ]
                 jobs += [
                     (f"broken {name} {run}", hand, run_source(run), copies, 0.0) for run in runs
                 ]
@@ -280,10 +295,20 @@ def main() -> int:
                 f"{wall or float('nan'):.0f} s; target "
                 f"{'MET' if met else 'NOT met'}"
             )
+            if base_of[run] != 0.0:
+                own = results[f"scripted {base_of[run]}"]
+                a, b, p = mcnemar_p(ok, own)
+                print(
+                    f"  vs its base (scripted, squeeze {base_of[run]}: "
+                    f"{cell(own, own.keys()).strip()}): {100 * (a - b) / len(test):+.1f} points "
+                    f"(only PPO {a}, only the base {b}; McNemar p = {p:.3g})"
+                )
         if not args.no_broken:
             for name in BROKEN:
                 base = results[f"broken {name} scripted"]
                 row(f"{name}: scripted", base)
+                for sq in bases:
+                    row(f"{name}: squeeze {sq}", results[f"broken {name} scripted {sq}"])
                 for run in runs:
                     ok = results[f"broken {name} {run}"]
                     gap = np.mean(list(ok.values())) - np.mean(list(base.values()))
