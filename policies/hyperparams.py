@@ -280,12 +280,20 @@ def _check_wrapper_kwargs(kwargs: dict, where: str) -> None:
         raise ConfigError(
             f"{where}: env_wrapper action {kwargs['action']!r}: use one of {list(ACTIONS)}"
         )
-    for key in ("squeeze", "squeeze_range"):
-        value = kwargs.get(key, 1.0)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
-            raise ConfigError(f"{where}: env_wrapper {key} must be a number >= 0, got {value!r}")
-    if kwargs.get("squeeze_range", 1.0) == 0:
-        raise ConfigError(f"{where}: env_wrapper squeeze_range must be positive")
+    # The bounds of ScriptedGrasp(squeeze=) and DigitAction(squeeze_range=), told here as
+    # ConfigErrors before any env is built.
+    squeeze = kwargs.get("squeeze", 0.0)
+    if not _is_number(squeeze) or not 0 <= squeeze <= 2:
+        raise ConfigError(f"{where}: env_wrapper squeeze must be in [0, 2], got {squeeze!r}")
+    squeeze_range = kwargs.get("squeeze_range", 1.0)
+    if not _is_number(squeeze_range) or not squeeze_range > 0:
+        raise ConfigError(
+            f"{where}: env_wrapper squeeze_range must be positive, got {squeeze_range!r}"
+        )
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def _positive_int(value: Any, key: str, where: str) -> int:

@@ -13,7 +13,7 @@ vector of them.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -54,12 +54,7 @@ class ScriptedGrasp:
         if env is not None:
             hand = _lift_env(env).hand
         self.squeeze = squeeze
-        n_finger = hand.nq - 6
-        L = observation_layout(n_finger, len(hand.keypoint_sites), len(hand.link_bodies))
-        self._q = L["finger_qpos"]
-        self._err = L["finger_error"]
-        self._phase = L["phase"]
-        self._open = hand.open_qpos(np.zeros(hand.nq))[6:]
+        self._view = _FingerView.of(hand)
         self._to_ctrl = hand.ctrl
         self._scale = hand.action_scale()
         self._nu = len(self._scale)
@@ -77,10 +72,10 @@ class ScriptedGrasp:
         batch = obs.reshape(-1, obs.shape[-1])
         actions = np.zeros((len(batch), self._nu), dtype=np.float32)
         for i, o in enumerate(batch):
-            if np.argmax(o[self._phase]) == 0:  # approach: follow the script
+            if self._view.approaching(o):  # follow the script
                 continue
-            ref = o[self._q] + o[self._err]
-            target = ref + self.squeeze * (ref - self._open)
+            ref = self._view.reference(o)
+            target = ref + self.squeeze * (ref - self._view.open)
             q = np.concatenate([np.zeros(6), target])
             q_ref = np.concatenate([np.zeros(6), ref])
             residual = self._to_ctrl(q) - self._to_ctrl(q_ref)
@@ -123,10 +118,7 @@ class DigitAction:
             raise SemGraspError(f"squeeze_range must be positive, got {squeeze_range!r}")
         if not hand.digits:
             raise SemGraspError(f"the {hand.name} hand has no digits for a digit action")
-        n_finger = hand.nq - 6
-        L = observation_layout(n_finger, len(hand.keypoint_sites), len(hand.link_bodies))
-        self._q, self._err, self._phase = L["finger_qpos"], L["finger_error"], L["phase"]
-        self._open = hand.open_qpos(np.zeros(hand.nq))[6:]
+        self._view = _FingerView.of(hand)
         self._masks = np.zeros((len(hand.digits), hand.nq))
         for k, (_, joints) in enumerate(hand.digits.values()):
             self._masks[k, list(joints)] = 1.0
@@ -148,9 +140,9 @@ class DigitAction:
         full = np.zeros((len(o), self.nu))
         full[:, :6] = a[:, :6]
         for i in range(len(o)):
-            if np.argmax(o[i, self._phase]) == 0:  # approach: wrist only
+            if self._view.approaching(o[i]):  # wrist only
                 continue
-            away = np.concatenate([np.zeros(6), o[i, self._q] + o[i, self._err] - self._open])
+            away = np.concatenate([np.zeros(6), self._view.reference(o[i]) - self._view.open])
             dq = (self.squeeze_range * a[i, 6:]) @ (self._masks * away)
             full[i, 6:] = ((self._to_ctrl(dq) - self._zero) / self._scale)[6:]
         return full.reshape(*obs.shape[:-1], self.nu)
@@ -206,6 +198,30 @@ class ScriptedResidual(gym.Wrapper):
         full = np.clip(self.controller(self._obs) + self.residual(self._obs, action), -1.0, 1.0)
         self._obs, reward, terminated, truncated, info = self.env.step(full)
         return self._obs, reward, terminated, truncated, info
+
+
+class _FingerView(NamedTuple):
+    """Where a hand's observation holds its finger angles, their error to the reference
+    and the phase; and the hand's open finger pose."""
+
+    q: slice
+    err: slice
+    phase: slice
+    open: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, hand) -> _FingerView:
+        L = observation_layout(hand.nq - 6, len(hand.keypoint_sites), len(hand.link_bodies))
+        open_fingers = hand.open_qpos(np.zeros(hand.nq))[6:]
+        return cls(L["finger_qpos"], L["finger_error"], L["phase"], open_fingers)
+
+    def approaching(self, o: NDArray) -> bool:
+        """Whether the env is in its approach phase at observation ``o``."""
+        return bool(np.argmax(o[self.phase]) == 0)
+
+    def reference(self, o: NDArray) -> NDArray[np.float64]:
+        """The reference finger angles at observation ``o``."""
+        return o[self.q] + o[self.err]
 
 
 def _lift_env(env):

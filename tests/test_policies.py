@@ -407,6 +407,7 @@ def test_hyperparams_parsing_like_rl_zoo(tmp_path):
         ({"n_timesteps": 10, "env_wrapper": {RESIDUAL: {"action": "hands"}}}, "action 'hands'"),
         ({"n_timesteps": 10, "env_wrapper": {RESIDUAL: {"actoin": "digits"}}}, "unknown env_"),
         ({"n_timesteps": 10, "env_wrapper": {RESIDUAL: {"squeeze_range": 0}}}, "positive"),
+        ({"n_timesteps": 10, "env_wrapper": {RESIDUAL: {"squeeze": 3}}}, r"in \[0, 2\]"),
         ({"n_timesteps": 10, "env_wrapper": [RESIDUAL, RESIDUAL]}, "lists 2 wrappers"),
         ({"n_timesteps": 10, "env_wrapper": {RESIDUAL: 3}}, "use a class path"),
     ],
