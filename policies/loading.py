@@ -31,6 +31,8 @@ from semgrasp_env.policies.environment import HAND_ENV_IDS
 from semgrasp_env.policies.errors import ConfigError, PolicyFileError
 from semgrasp_env.policies.hyperparams import RESIDUAL_WRAPPER, wrapper_spec
 
+from semgrasp_env.envs.observation import OBSERVATION_KWARGS
+
 __all__ = ["SHIPPED", "LoadedPolicy", "load", "shipped_dir"]
 
 #: Names of the policies shipped with the package.
@@ -174,9 +176,16 @@ class LoadedPolicy:
             want_act = (self._digits.nu,)
         if obs != want_obs or act != want_act:
             env_name = getattr(getattr(env, "spec", None), "id", type(env).__name__)
+            observed = {k: v for k, v in self.env_kwargs.items() if k in OBSERVATION_KWARGS}
+            hint = (
+                f"; it was trained with {observed}: make the env with these keyword arguments "
+                f"(gym.make(..., **kwargs), or score_grasps(..., env_kwargs=...))"
+                if observed and obs != want_obs
+                else ""
+            )
             raise PolicyFileError(
                 f"policy {self.name} (trained on {self.env_id}, obs {want_obs}, action "
-                f"{want_act}) does not fit {env_name} (obs {obs}, action {act})"
+                f"{want_act}) does not fit {env_name} (obs {obs}, action {act}){hint}"
             )
 
 

@@ -202,6 +202,8 @@ class LiftEnv(gym.Env, EzPickle):
         slide_weight: float = 2.0,
         success_weight: float = 50.0,
         impulse_weight: float = 0.0,
+        include_contact_forces_in_observation: bool = False,
+        include_previous_action_in_observation: bool = False,
     ) -> None:
         check_kwargs(locals())  # every argument's type and range (validation.py)
         EzPickle.__init__(
@@ -226,6 +228,8 @@ class LiftEnv(gym.Env, EzPickle):
             slide_weight=slide_weight,
             success_weight=success_weight,
             impulse_weight=impulse_weight,
+            include_contact_forces_in_observation=include_contact_forces_in_observation,
+            include_previous_action_in_observation=include_previous_action_in_observation,
         )
         self.grasps = _resolve_grasps(grasps)
         self.protocol = Protocol(name=protocol, lift_height=lift_height)
@@ -264,9 +268,16 @@ class LiftEnv(gym.Env, EzPickle):
         nu = self._scene.model.nu
         self._scale = self.hand.action_scale()
         self.n_finger = len(self._scene.hand_qpos) - 6
+        self._observe_forces = bool(include_contact_forces_in_observation)
+        self._observe_action = bool(include_previous_action_in_observation)
         self.layout = observation_layout(
-            self.n_finger, len(self.hand.keypoint_sites), len(self.hand.link_bodies)
+            self.n_finger,
+            len(self.hand.keypoint_sites),
+            len(self.hand.link_bodies),
+            contact_forces=self._observe_forces,
+            n_previous_action=nu if self._observe_action else 0,
         )
+        self._previous_action = np.zeros(nu)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(
             -np.inf, np.inf, shape=(self.layout.size,), dtype=np.float64
@@ -436,6 +447,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._lift = 0.0
         self._touched_table = False
         self._verdict: LiftVerdict | None = None
+        self._previous_action[:] = 0.0
         obs = self._noisy(self._observation(self._schedules[0]))
         info = {
             "grasp_index": index,
@@ -476,6 +488,8 @@ class LiftEnv(gym.Env, EzPickle):
         if not hasattr(self, "_step_count"):
             raise reset_needed(self)
         action = check_action(action, self.action_space.shape)
+        if self._observe_action:
+            np.clip(action, -1.0, 1.0, out=self._previous_action)
         if self.randomization is not None and self.randomization.action_noise:
             noise = self.np_random.normal(0.0, self.randomization.action_noise, action.shape)
             action = np.clip(action + noise, -1.0, 1.0)
@@ -685,7 +699,28 @@ class LiftEnv(gym.Env, EzPickle):
         obs[L.phase] = self._phase_rows[s.phase]
         obs[L.phase_progress] = s.progress
         obs[L.time] = min(self._step_count * self.dt / self._duration, 1.0)
+        if self._observe_forces:
+            obs[L.reference_contacts] = self._ref_contacts > 0
+            np.minimum(0.1 * self.link_forces(), 10.0, out=obs[L.contact_forces])
+        if self._observe_action:
+            obs[L.previous_action] = self._previous_action
         return obs
+
+    def link_forces(self) -> NDArray[np.float64]:
+        """The normal force each contact link presses on the object with (N; the sum over
+        its contacts, from ``mujoco.mj_contactForce``), in the hand's link order."""
+        scene = self._scene
+        m, d = scene.model, scene.data
+        forces = np.zeros(self._n_links)
+        geoms = d.contact.geom[: d.ncon]
+        on_object = scene.is_object_geom[geoms]
+        # The hand's geom of each hand-object contact, and its link (-1: not a link).
+        link = scene.link_of_geom[np.where(on_object[:, 1], geoms[:, 0], geoms[:, 1])]
+        force = np.zeros(6)
+        for i in np.flatnonzero((on_object[:, 0] != on_object[:, 1]) & (link >= 0)):
+            mujoco.mj_contactForce(m, d, int(i), force)
+            forces[link[i]] += force[0]
+        return forces
 
     # ------------------------------------------------------------------ reward
     def _reward_terms(self, obs: NDArray, terminated: bool) -> dict[str, float]:
@@ -749,20 +784,9 @@ class LiftEnv(gym.Env, EzPickle):
         weight = self._weights["impulse"]
         if weight == 0.0 or self._n_ref_contacts == 0:
             return 0.0
-        scene = self._scene
-        m, d = scene.model, scene.data
-        geoms = d.contact.geom[: d.ncon]
-        on_object = scene.is_object_geom[geoms]
-        # The hand's geom of each hand-object contact, and its link (-1: not a link).
-        link = scene.link_of_geom[np.where(on_object[:, 1], geoms[:, 0], geoms[:, 1])]
-        wanted = (on_object[:, 0] != on_object[:, 1]) & (link >= 0)
-        wanted[wanted] = self._ref_contacts[link[wanted]] > 0
-        force = np.zeros(6)
-        total = 0.0
-        for i in np.flatnonzero(wanted):
-            mujoco.mj_contactForce(m, d, int(i), force)
-            total += force[0]
-        object_weight = float(m.body_mass[scene.object_body]) * -float(m.opt.gravity[2])
+        m = self._scene.model
+        total = float(self.link_forces() @ (self._ref_contacts > 0))
+        object_weight = float(m.body_mass[self._scene.object_body]) * -float(m.opt.gravity[2])
         return weight * min(total / (IMPULSE_CAP_WEIGHTS * object_weight), 1.0)
 
     def reward_success(self, terminated: bool) -> float:

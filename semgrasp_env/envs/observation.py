@@ -26,12 +26,34 @@ phase_progress       1        progress through the phase, [0, 1]
 time                 1        episode time / protocol duration, [0, 1]
 ===================  =======  =========================================================
 
-F: finger DoF (MANO 45), K: keypoints (MANO 21), L: contact links (MANO 16).
+F: finger DoF (MANO 45), K: keypoints (MANO 21), L: contact links (MANO 16, Shadow 17).
+
+Two opt-in groups follow, in this order, when the env is made with
+``include_contact_forces_in_observation=True`` and
+``include_previous_action_in_observation=True`` (Gymnasium's ``include_*_in_observation``
+style; off by default, so the registered versions keep the layout above):
+
+===================  =======  =========================================================
+reference_contacts   L        1 for each link the reference grasp puts within 3 mm of
+                              the object (fixed per episode), else 0
+contact_forces       L        normal force of each link on the object (sum over its
+                              contacts, N / 10, capped at 10)
+previous_action      A        the action of the previous step, clipped to [-1, 1]
+                              (zeros after reset)
+===================  =======  =========================================================
+
+A: the env's actions (MANO 51, Shadow 24).
 """
 
 from __future__ import annotations
 
-__all__ = ["ObservationLayout", "observation_layout"]
+__all__ = ["OBSERVATION_KWARGS", "ObservationLayout", "observation_layout"]
+
+#: The lift environments' keyword arguments that add observation groups.
+OBSERVATION_KWARGS = (
+    "include_contact_forces_in_observation",
+    "include_previous_action_in_observation",
+)
 
 
 class ObservationLayout(dict):
@@ -42,8 +64,23 @@ class ObservationLayout(dict):
         return max(s.stop for s in self.values())
 
 
-def observation_layout(n_finger: int, n_keypoints: int, n_links: int) -> ObservationLayout:
-    """Return the :class:`ObservationLayout` for a hand of the given sizes."""
+def observation_layout(
+    n_finger: int,
+    n_keypoints: int,
+    n_links: int,
+    *,
+    contact_forces: bool = False,
+    n_previous_action: int = 0,
+) -> ObservationLayout:
+    """Return the :class:`ObservationLayout` for a hand of the given sizes.
+
+    Args:
+        n_finger: Finger DoF.
+        n_keypoints: Keypoints.
+        n_links: Contact links.
+        contact_forces: Append ``reference_contacts`` and ``contact_forces`` (L each).
+        n_previous_action: Append ``previous_action`` of this size (0: not).
+    """
     sizes = [
         ("finger_qpos", n_finger),
         ("finger_qvel", n_finger),
@@ -59,6 +96,10 @@ def observation_layout(n_finger: int, n_keypoints: int, n_links: int) -> Observa
         ("phase_progress", 1),
         ("time", 1),
     ]
+    if contact_forces:
+        sizes += [("reference_contacts", n_links), ("contact_forces", n_links)]
+    if n_previous_action:
+        sizes.append(("previous_action", n_previous_action))
     layout = ObservationLayout()
     start = 0
     for name, size in sizes:

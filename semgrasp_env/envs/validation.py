@@ -108,6 +108,7 @@ def _render_mode(value: Any) -> bool:
 
 
 _WEIGHT = (_finite, "a finite number")
+_BOOL = (lambda v: isinstance(v, (bool, np.bool_)), "True or False")
 
 #: Argument name -> (check, what is allowed). Every constructor argument of the lift
 #: environments has an entry (a test holds this).
@@ -151,6 +152,8 @@ _CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "slide_weight": _WEIGHT,
     "success_weight": _WEIGHT,
     "impulse_weight": _WEIGHT,
+    "include_contact_forces_in_observation": _BOOL,
+    "include_previous_action_in_observation": _BOOL,
     # MANOLift-v1
     "hand_config": (
         lambda v: v is None or isinstance(v, ManoHandConfig),
@@ -166,7 +169,7 @@ _CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
         lambda v: v is None or (_is_int(v) and v in (1, 3, 4, 6)),
         "1, 3, 4 or 6, or None to keep the model's",
     ),
-    "fit_with_object": (lambda v: isinstance(v, (bool, np.bool_)), "True or False"),
+    "fit_with_object": _BOOL,
     "retarget_kwargs": (
         lambda v: v is None or (isinstance(v, Mapping) and all(isinstance(k, str) for k in v)),
         "a dict of retarget.RetargetConfig fields, or None for the defaults",
