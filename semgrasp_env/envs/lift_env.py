@@ -656,8 +656,8 @@ class LiftEnv(gym.Env, EzPickle):
         )
 
     def _noisy(self, obs: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``obs`` with the observation noise (not on the contact flags, the phase, its
-        progress and the time, which come last)."""
+        """``obs`` with the observation noise (not on the contact flags and what follows
+        them: the phase, its progress, the time and the opt-in groups)."""
         rand = self.randomization
         if rand is None or not rand.observation_noise:
             return obs
