@@ -53,8 +53,9 @@ def test_groups_hold_what_they_name_and_leave_the_rest_unchanged(env_id):
     """Same seed and actions: the first entries are the plain env's observation at every
     step; the groups are the reference's contact links, the links' normal forces on the
     object (N / 10, capped at 10) and the previous clipped action (zeros after reset)."""
-    plain = gym.make(env_id, grasps=str(GRASPS))
-    env = gym.make(env_id, grasps=str(GRASPS), **BOTH)
+    # With the impulse reward, which reads the forces the observation computed that step.
+    plain = gym.make(env_id, grasps=str(GRASPS), impulse_weight=1.0)
+    env = gym.make(env_id, grasps=str(GRASPS), impulse_weight=1.0, **BOTH)
     u = env.unwrapped
     L, n = u.layout, plain.observation_space.shape[0]
     nu = env.action_space.shape[0]
@@ -67,14 +68,16 @@ def test_groups_hold_what_they_name_and_leave_the_rest_unchanged(env_id):
     np.testing.assert_array_equal(obs[L["previous_action"]], np.zeros(nu))
     np.testing.assert_array_equal(obs[L["reference_contacts"]], u._ref_contacts > 0)
     assert obs[L["reference_contacts"]].sum() >= 2
-    pressed = 0.0
+    pressed = impulse = 0.0
     for _ in range(u.max_steps):
         # The scripted action plus noise that leaves [-1, 1] now and then (clipped).
         action = controller(obs0) + rng.normal(0.0, 0.3, nu).astype(np.float32)
-        obs0, r0, done0, _, _ = plain.step(action)
-        obs, r, done, _, _ = env.step(action)
+        obs0, r0, done0, _, info0 = plain.step(action)
+        obs, r, done, _, info = env.step(action)
         np.testing.assert_array_equal(obs[:n], obs0)
         assert r == r0 and done == done0
+        assert info["reward_impulse"] == info0["reward_impulse"]
+        impulse = max(impulse, info["reward_impulse"])
         np.testing.assert_array_equal(obs[L["previous_action"]], np.clip(action, -1, 1))
         want = np.minimum(0.1 * _link_forces_direct(u._scene), 10.0)
         np.testing.assert_allclose(obs[L["contact_forces"]], want, rtol=1e-12, atol=1e-12)
@@ -83,7 +86,7 @@ def test_groups_hold_what_they_name_and_leave_the_rest_unchanged(env_id):
         pressed = max(pressed, float(obs[L["contact_forces"]].sum()))
         if done:
             break
-    assert pressed > 0.1  # the close pressed (> 1 N in all)
+    assert pressed > 0.1 and impulse > 0  # the close pressed (> 1 N in all)
     obs, _ = env.reset(seed=1)
     np.testing.assert_array_equal(obs[L["previous_action"]], np.zeros(nu))
     plain.close()

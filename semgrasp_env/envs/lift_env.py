@@ -278,6 +278,7 @@ class LiftEnv(gym.Env, EzPickle):
             n_previous_action=nu if self._observe_action else 0,
         )
         self._previous_action = np.zeros(nu)
+        self._forces_at: int | None = None  # the step link_forces() last computed
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(
             -np.inf, np.inf, shape=(self.layout.size,), dtype=np.float64
@@ -448,6 +449,7 @@ class LiftEnv(gym.Env, EzPickle):
         self._touched_table = False
         self._verdict: LiftVerdict | None = None
         self._previous_action[:] = 0.0
+        self._forces_at = None
         obs = self._noisy(self._observation(self._schedules[0]))
         info = {
             "grasp_index": index,
@@ -708,7 +710,13 @@ class LiftEnv(gym.Env, EzPickle):
 
     def link_forces(self) -> NDArray[np.float64]:
         """The normal force each contact link presses on the object with (N; the sum over
-        its contacts, from ``mujoco.mj_contactForce``), in the hand's link order."""
+        its contacts, from ``mujoco.mj_contactForce``), in the hand's link order.
+
+        Computed once per step (the observation and :meth:`reward_impulse` both read it)
+        and returned read-only.
+        """
+        if self._forces_at == self._step_count:
+            return self._forces
         scene = self._scene
         m, d = scene.model, scene.data
         forces = np.zeros(self._n_links)
@@ -720,6 +728,8 @@ class LiftEnv(gym.Env, EzPickle):
         for i in np.flatnonzero((on_object[:, 0] != on_object[:, 1]) & (link >= 0)):
             mujoco.mj_contactForce(m, d, int(i), force)
             forces[link[i]] += force[0]
+        forces.flags.writeable = False
+        self._forces, self._forces_at = forces, self._step_count
         return forces
 
     # ------------------------------------------------------------------ reward
